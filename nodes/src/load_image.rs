@@ -1,0 +1,252 @@
+//! `load_image`: decodes the photograph of a painting (PNG, JPEG, TIFF; 8 or
+//! 16 bits per channel) into an `Rgb` value (SPEC §5.1, paper §2.1).
+//!
+//! Decoding is guarded: the header is read first and an image over the
+//! pixel limit is refused before any pixel buffer is allocated; the decoder
+//! also gets an allocation limit, and corrupt data is an error, never a
+//! panic. Gray images are expanded to RGB, alpha is dropped, and at a preview
+//! scale below 1 the image is box-filtered down.
+
+use std::io::Cursor;
+use std::sync::Arc;
+
+use image::{DynamicImage, ImageReader};
+
+use crate::node::{
+    EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
+    Role, SourceFile,
+};
+use crate::raster::Raster;
+use crate::resample::{downsample_box, scaled_size};
+use crate::value::{PortType, RgbImage, Stat, Value};
+
+/// Decodes `file` under `limits`.
+pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, NodeError> {
+    let err = |message: String| NodeError::File {
+        path: file.path.clone(),
+        message,
+    };
+    let reader = || {
+        ImageReader::new(Cursor::new(&file.bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| err(format!("cannot read the image header ({e})")))
+    };
+    let probe = reader()?;
+    if probe.format().is_none() {
+        return Err(err(
+            "is not a PNG, JPEG or TIFF image (unrecognised header)".to_string(),
+        ));
+    }
+    let (w, h) = probe
+        .into_dimensions()
+        .map_err(|e| err(format!("has a corrupt or unsupported header ({e})")))?;
+    let pixels = u64::from(w) * u64::from(h);
+    if pixels > limits.max_pixels {
+        return Err(err(format!(
+            "is {w}x{h} = {:.1} MP, over the limit of {:.1} MP (raise it with --max-megapixels)",
+            pixels as f64 / 1e6,
+            limits.max_pixels as f64 / 1e6
+        )));
+    }
+    if pixels == 0 {
+        return Err(err("has no pixels".to_string()));
+    }
+    let mut reader = reader()?;
+    let mut l = image::Limits::default();
+    l.max_image_width = Some(w);
+    l.max_image_height = Some(h);
+    l.max_alloc = Some(limits.max_alloc_bytes);
+    reader.limits(l);
+    let img = reader
+        .decode()
+        .map_err(|e| err(format!("cannot be decoded: {e}")))?;
+    Ok(to_rgb(img))
+}
+
+fn to_rgb(img: DynamicImage) -> RgbImage {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    match img {
+        DynamicImage::ImageLuma8(_)
+        | DynamicImage::ImageLumaA8(_)
+        | DynamicImage::ImageRgb8(_)
+        | DynamicImage::ImageRgba8(_) => {
+            let raw = img.into_rgb8().into_raw();
+            RgbImage::Srgb8(
+                Raster::from_vec(w, h, raw.as_chunks::<3>().0.to_vec())
+                    .expect("decoder gives w*h pixels"),
+            )
+        }
+        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+            let raw = img.into_rgb32f().into_raw();
+            RgbImage::Linear(
+                Raster::from_vec(w, h, raw.as_chunks::<3>().0.to_vec())
+                    .expect("decoder gives w*h pixels"),
+            )
+        }
+        _ => {
+            let raw = img.into_rgb16().into_raw();
+            RgbImage::Srgb16(
+                Raster::from_vec(w, h, raw.as_chunks::<3>().0.to_vec())
+                    .expect("decoder gives w*h pixels"),
+            )
+        }
+    }
+}
+
+/// Shrinks `img` to preview `scale` (no-op at 1).
+pub fn scale_rgb(img: RgbImage, scale: f64) -> RgbImage {
+    let (w, h) = img.size();
+    let (nw, nh) = scaled_size(w, h, scale);
+    if (nw, nh) == (w, h) {
+        return img;
+    }
+    match &img {
+        RgbImage::Srgb8(r) => {
+            RgbImage::Srgb8(downsample_box(r, nw, nh, f32::from, |v| v.round() as u8))
+        }
+        RgbImage::Srgb16(r) => {
+            RgbImage::Srgb16(downsample_box(r, nw, nh, f32::from, |v| v.round() as u16))
+        }
+        RgbImage::Linear(r) => RgbImage::Linear(downsample_box(r, nw, nh, |v| v, |v| v)),
+    }
+}
+
+/// The `load_image` node.
+pub struct LoadImage;
+
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "image",
+    PortType::Rgb,
+    "the decoded painting",
+)];
+const PARAMS: &[ParamSpec] = &[ParamSpec {
+    name: "path",
+    kind: ParamKind::Path,
+    doc: "the image file: a graph input's name or a path relative to the graph file",
+}];
+
+impl Node for LoadImage {
+    fn kind(&self) -> &'static str {
+        "load_image"
+    }
+    fn label(&self) -> &'static str {
+        "Load image"
+    }
+    fn category(&self) -> &'static str {
+        "Input"
+    }
+    fn doc(&self) -> &'static str {
+        "Decodes a PNG, JPEG or TIFF photograph of the painting (8 or 16 bits per channel, \
+         gray or colour). Images over the pixel limit or with corrupt data are refused with \
+         a clear error. At a preview scale below 1 the image is box-filtered down."
+    }
+    fn role(&self) -> Role {
+        Role::Source
+    }
+    fn inputs(&self) -> &'static [PortSpec] {
+        &[]
+    }
+    fn outputs(&self) -> &'static [PortSpec] {
+        OUTPUTS
+    }
+    fn params(&self) -> &'static [ParamSpec] {
+        PARAMS
+    }
+    fn eval(
+        &self,
+        _inputs: &Inputs<'_>,
+        params: &Params<'_>,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Outputs, NodeError> {
+        let file = params.file("path")?;
+        let img = decode_image(file, &ctx.limits)?;
+        let (w, h) = img.size();
+        let depth = match img {
+            RgbImage::Srgb8(_) => 8,
+            RgbImage::Srgb16(_) => 16,
+            RgbImage::Linear(_) => 32,
+        };
+        ctx.progress(0.8)?;
+        let img = scale_rgb(img, ctx.scale);
+        let (sw, sh) = img.size();
+        Ok(Outputs::new(vec![Value::Rgb(Arc::new(img))])
+            .with_stat("source_size", Stat::Text(format!("{w}x{h}")))
+            .with_stat("size", Stat::Text(format!("{sw}x{sh}")))
+            .with_stat("bits_per_channel", Stat::Int(depth)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn file(bytes: Vec<u8>) -> SourceFile {
+        SourceFile {
+            path: PathBuf::from("test.png"),
+            bytes: bytes.into(),
+        }
+    }
+
+    fn png_rgb8(w: u32, h: u32) -> Vec<u8> {
+        let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([x as u8, y as u8, 7]));
+        let mut out = Cursor::new(Vec::new());
+        img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn decodes_8_bit_png() {
+        let img = decode_image(&file(png_rgb8(5, 4)), &Limits::default()).unwrap();
+        let RgbImage::Srgb8(r) = img else {
+            panic!("expected 8-bit")
+        };
+        assert_eq!(r.size(), (5, 4));
+        assert_eq!(*r.at(3, 2), [3, 2, 7]);
+    }
+
+    #[test]
+    fn decodes_16_bit_gray_as_rgb16() {
+        let img = image::ImageBuffer::<image::Luma<u16>, _>::from_fn(3, 2, |x, _| {
+            image::Luma([x as u16 * 1000])
+        });
+        let mut out = Cursor::new(Vec::new());
+        img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+        let RgbImage::Srgb16(r) =
+            decode_image(&file(out.into_inner()), &Limits::default()).unwrap()
+        else {
+            panic!("expected 16-bit")
+        };
+        assert_eq!(*r.at(2, 1), [2000, 2000, 2000]);
+    }
+
+    #[test]
+    fn truncated_png_is_an_error() {
+        let mut bytes = png_rgb8(64, 64);
+        bytes.truncate(bytes.len() / 2);
+        let e = decode_image(&file(bytes), &Limits::default()).unwrap_err();
+        assert!(e.to_string().contains("cannot be decoded"), "{e}");
+    }
+
+    #[test]
+    fn garbage_is_an_error() {
+        let e = decode_image(&file(b"hello".to_vec()), &Limits::default()).unwrap_err();
+        assert!(e.to_string().contains("not a PNG, JPEG or TIFF"), "{e}");
+    }
+
+    #[test]
+    fn pixel_limit_is_checked_before_decoding() {
+        let limits = Limits {
+            max_pixels: 100,
+            ..Limits::default()
+        };
+        let e = decode_image(&file(png_rgb8(20, 20)), &limits).unwrap_err();
+        assert!(e.to_string().contains("over the limit"), "{e}");
+    }
+
+    #[test]
+    fn preview_scale_shrinks() {
+        let img = decode_image(&file(png_rgb8(8, 4)), &Limits::default()).unwrap();
+        assert_eq!(scale_rgb(img, 0.5).size(), (4, 2));
+    }
+}

@@ -1,0 +1,309 @@
+//! `load_labels`: a segmentation painted as an image (in GIMP, Krita or any
+//! tool) becomes a `Labels` map (SPEC §5.3).
+//!
+//! Each distinct gray value (8/16-bit gray images) or colour (RGB images)
+//! is one segment. Segments are numbered 1, 2, … in increasing order of the
+//! value, so the numbering does not depend on where colours first appear,
+//! and are named after their value (`gray37`, `#ff8000`) so annotations can
+//! refer to them. An optional "unlabelled" value maps to label 0. At a
+//! preview scale the map is downsampled by nearest neighbour, never blended.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::sync::Arc;
+
+use image::{DynamicImage, ImageReader};
+
+use crate::node::{
+    EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
+    Role, SourceFile, param_error,
+};
+use crate::raster::Raster;
+use crate::resample::{downsample_nearest, scaled_size};
+use crate::value::{Labels, PortType, Segment, Stat, Value};
+
+/// Largest number of distinct segments accepted (a photo passed by mistake
+/// would have hundreds of thousands of colours).
+pub const MAX_SEGMENTS: usize = 65_535;
+
+/// A colour key: gray images use `[v, v, v]` with `gray = true`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Key([u16; 3]);
+
+/// Parses the `unlabelled` parameter: `""`, a gray value (`"0"`) or `"#rrggbb"`.
+fn parse_unlabelled(text: &str, gray: bool, sixteen: bool) -> Result<Option<Key>, String> {
+    let t = text.trim();
+    if t.is_empty() {
+        return Ok(None);
+    }
+    if let Some(hex) = t.strip_prefix('#') {
+        if gray {
+            return Err(format!(
+                "is the colour \"{t}\" but the label image is gray: give a gray value such as \"0\""
+            ));
+        }
+        if hex.len() != 6 {
+            return Err(format!("\"{t}\" is not a colour #rrggbb"));
+        }
+        let c = |i: usize| u16::from_str_radix(&hex[i..i + 2], 16);
+        let (r, g, b) = match (c(0), c(2), c(4)) {
+            (Ok(r), Ok(g), Ok(b)) => (r, g, b),
+            _ => return Err(format!("\"{t}\" is not a colour #rrggbb")),
+        };
+        let s = if sixteen { 257 } else { 1 };
+        return Ok(Some(Key([r * s, g * s, b * s])));
+    }
+    let max = if sixteen { 65535 } else { 255 };
+    match t.parse::<u32>() {
+        Ok(v) if v <= max && gray => Ok(Some(Key([v as u16; 3]))),
+        Ok(_) if !gray => Err(format!(
+            "is the gray value \"{t}\" but the label image is in colour: give \"#rrggbb\""
+        )),
+        _ => Err(format!(
+            "\"{t}\" is not a gray value in [0, {max}] or a colour #rrggbb"
+        )),
+    }
+}
+
+/// Decodes a label image into labels; `unlabelled` as for the parameter.
+pub fn decode_labels(
+    file: &SourceFile,
+    unlabelled: &str,
+    limits: &Limits,
+) -> Result<Labels, NodeError> {
+    let err = |message: String| NodeError::File {
+        path: file.path.clone(),
+        message,
+    };
+    let reader = ImageReader::new(Cursor::new(&file.bytes[..]))
+        .with_guessed_format()
+        .map_err(|e| err(format!("cannot read the image header ({e})")))?;
+    let (w, h) = reader
+        .into_dimensions()
+        .map_err(|e| err(format!("is not a readable label image ({e})")))?;
+    if u64::from(w) * u64::from(h) > limits.max_pixels {
+        return Err(err(format!(
+            "is {w}x{h}, over the pixel limit of {:.1} MP",
+            limits.max_pixels as f64 / 1e6
+        )));
+    }
+    let mut reader = ImageReader::new(Cursor::new(&file.bytes[..]))
+        .with_guessed_format()
+        .map_err(|e| err(format!("cannot read the image header ({e})")))?;
+    let mut l = image::Limits::default();
+    l.max_alloc = Some(limits.max_alloc_bytes);
+    reader.limits(l);
+    let img = reader
+        .decode()
+        .map_err(|e| err(format!("cannot be decoded: {e}")))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let (gray, sixteen) = match &img {
+        DynamicImage::ImageLuma8(_) | DynamicImage::ImageLumaA8(_) => (true, false),
+        DynamicImage::ImageLuma16(_) | DynamicImage::ImageLumaA16(_) => (true, true),
+        DynamicImage::ImageRgb8(_) | DynamicImage::ImageRgba8(_) => (false, false),
+        _ => (false, true),
+    };
+    let unl =
+        parse_unlabelled(unlabelled, gray, sixteen).map_err(|m| param_error("unlabelled", m))?;
+    let keys: Vec<Key> = if sixteen {
+        img.into_rgb16()
+            .into_raw()
+            .as_chunks::<3>()
+            .0
+            .iter()
+            .map(|p| Key(*p))
+            .collect()
+    } else {
+        img.into_rgb8()
+            .into_raw()
+            .as_chunks::<3>()
+            .0
+            .iter()
+            .map(|p| Key(p.map(u16::from)))
+            .collect()
+    };
+    let mut distinct: BTreeMap<Key, u32> = BTreeMap::new();
+    for k in &keys {
+        if Some(*k) != unl && !distinct.contains_key(k) {
+            if distinct.len() >= MAX_SEGMENTS {
+                return Err(err(format!(
+                    "has more than {MAX_SEGMENTS} distinct values: it looks like a photograph, \
+                     not a label image (a label image has one flat colour per segment; \
+                     save it without anti-aliasing)"
+                )));
+            }
+            distinct.insert(*k, 0);
+        }
+    }
+    let mut segments = Vec::with_capacity(distinct.len());
+    for (i, (k, label)) in distinct.iter_mut().enumerate() {
+        *label = i as u32 + 1;
+        let name = if gray {
+            format!("gray{}", k.0[0])
+        } else if sixteen {
+            format!("#{:04x}{:04x}{:04x}", k.0[0], k.0[1], k.0[2])
+        } else {
+            format!("#{:02x}{:02x}{:02x}", k.0[0], k.0[1], k.0[2])
+        };
+        segments.push(Segment {
+            label: *label,
+            name,
+        });
+    }
+    let data: Vec<u32> = keys
+        .iter()
+        .map(|k| distinct.get(k).copied().unwrap_or(0))
+        .collect();
+    let raster = Raster::from_vec(w, h, data).expect("one label per pixel");
+    Ok(Labels { raster, segments })
+}
+
+/// Shrinks labels to preview `scale`, dropping segments that vanish.
+pub fn scale_labels(labels: Labels, scale: f64) -> Labels {
+    let (w, h) = labels.raster.size();
+    let (nw, nh) = scaled_size(w, h, scale);
+    if (nw, nh) == (w, h) {
+        return labels;
+    }
+    let raster = downsample_nearest(&labels.raster, nw, nh);
+    let mut present = vec![false; labels.max_label() as usize + 1];
+    for &l in raster.data() {
+        present[l as usize] = true;
+    }
+    let segments = labels
+        .segments
+        .into_iter()
+        .filter(|s| present[s.label as usize])
+        .collect();
+    Labels { raster, segments }
+}
+
+/// The `load_labels` node.
+pub struct LoadLabels;
+
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "labels",
+    PortType::Labels,
+    "one segment per distinct value",
+)];
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "path",
+        kind: ParamKind::Path,
+        doc: "the label image (8/16-bit gray or RGB; PNG or TIFF, lossless)",
+    },
+    ParamSpec {
+        name: "unlabelled",
+        kind: ParamKind::Text { default: "" },
+        doc: "the value meaning \"no segment\": a gray value (\"0\"), a colour (\"#000000\"), \
+              or empty for none",
+    },
+];
+
+impl Node for LoadLabels {
+    fn kind(&self) -> &'static str {
+        "load_labels"
+    }
+    fn label(&self) -> &'static str {
+        "Load labels"
+    }
+    fn category(&self) -> &'static str {
+        "Segmentation"
+    }
+    fn doc(&self) -> &'static str {
+        "Reads a segmentation painted as an image: each distinct gray value or RGB colour is a \
+         segment, numbered in increasing value order and named after it (gray37, #ff8000). \
+         An optional unlabelled value maps to no segment."
+    }
+    fn role(&self) -> Role {
+        Role::Source
+    }
+    fn inputs(&self) -> &'static [PortSpec] {
+        &[]
+    }
+    fn outputs(&self) -> &'static [PortSpec] {
+        OUTPUTS
+    }
+    fn params(&self) -> &'static [ParamSpec] {
+        PARAMS
+    }
+    fn eval(
+        &self,
+        _inputs: &Inputs<'_>,
+        params: &Params<'_>,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Outputs, NodeError> {
+        let labels = decode_labels(
+            params.file("path")?,
+            params.text("unlabelled")?,
+            &ctx.limits,
+        )?;
+        let labels = scale_labels(labels, ctx.scale);
+        let n = labels.segments.len() as i64;
+        Ok(Outputs::new(vec![Value::Labels(Arc::new(labels))]).with_stat("segments", Stat::Int(n)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn file_of(img: DynamicImage) -> SourceFile {
+        let mut out = Cursor::new(Vec::new());
+        img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+        SourceFile {
+            path: PathBuf::from("labels.png"),
+            bytes: out.into_inner().into(),
+        }
+    }
+
+    #[test]
+    fn gray_values_become_ordered_segments() {
+        let img = image::GrayImage::from_fn(4, 1, |x, _| image::Luma([[9, 3, 0, 9][x as usize]]));
+        let l = decode_labels(&file_of(img.into()), "0", &Limits::default()).unwrap();
+        assert_eq!(l.raster.data(), &[2, 1, 0, 2]);
+        assert_eq!(l.name_of(1), Some("gray3"));
+        assert_eq!(l.name_of(2), Some("gray9"));
+    }
+
+    #[test]
+    fn sixteen_bit_gray_keeps_full_values() {
+        let img = image::ImageBuffer::<image::Luma<u16>, _>::from_fn(3, 1, |x, _| {
+            image::Luma([[1000u16, 40000, 1000][x as usize]])
+        });
+        let l = decode_labels(
+            &file_of(DynamicImage::ImageLuma16(img)),
+            "",
+            &Limits::default(),
+        )
+        .unwrap();
+        assert_eq!(l.raster.data(), &[1, 2, 1]);
+        assert_eq!(l.name_of(2), Some("gray40000"));
+    }
+
+    #[test]
+    fn rgb_colours_with_unlabelled_colour() {
+        let colours = [[255, 0, 0], [0, 0, 0], [0, 128, 255], [255, 0, 0]];
+        let img = image::RgbImage::from_fn(4, 1, |x, _| image::Rgb(colours[x as usize]));
+        let l = decode_labels(&file_of(img.into()), "#000000", &Limits::default()).unwrap();
+        assert_eq!(l.raster.data(), &[2, 0, 1, 2]);
+        assert_eq!(l.find("#ff0000").map(|s| s.label), Some(2));
+        assert_eq!(l.find("#0080ff").map(|s| s.label), Some(1));
+    }
+
+    #[test]
+    fn unlabelled_of_the_wrong_kind_is_explained() {
+        let img = image::GrayImage::from_fn(2, 1, |_, _| image::Luma([0]));
+        let e = decode_labels(&file_of(img.into()), "#000000", &Limits::default()).unwrap_err();
+        assert!(e.to_string().contains("label image is gray"), "{e}");
+    }
+
+    #[test]
+    fn preview_scale_drops_vanished_segments() {
+        let r = Raster::from_fn(4, 4, |x, y| if (x, y) == (0, 0) { 2 } else { 1 });
+        let l = scale_labels(Labels::from_raster(r), 0.5);
+        assert_eq!(l.raster.size(), (2, 2));
+        assert_eq!(l.segments.len(), 1);
+    }
+}

@@ -1,0 +1,154 @@
+//! The `Scene` value (§2.2 of the paper): the vanishing point, the class of
+//! every segment's plane, and the master/slave tree of touching planes.
+//!
+//! The scene nodes (`vanishing_point`, `classify_planes`, `plane_tree`) each
+//! add to it; `plane_gradients` reads it. It prints as a readable report so a
+//! user can see which plane got which class and why.
+
+use std::fmt::Write as _;
+
+/// The class of a segment's plane (paper §2.2, Fig. 8).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PlaneClass {
+    /// Parallel to the picture plane: constant height.
+    Frontal,
+    /// Perpendicular to the picture plane, left of the vertical line through V.
+    VerticalLeft,
+    /// Perpendicular to the picture plane, right of the vertical line through V.
+    VerticalRight,
+    /// Horizontal, below the horizon (floors).
+    HorizontalLower,
+    /// Horizontal, above the horizon (ceilings).
+    HorizontalUpper,
+    /// Oblique of type A (vertical rotated about x), B (horizontal rotated about y)
+    /// or C (rotated about z); its vanishing point V′ and direction are user given.
+    Oblique(ObliqueType),
+    /// Not classified yet: the user must choose.
+    Unclassified,
+}
+
+/// The paper's three oblique plane types.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ObliqueType {
+    /// A vertical plane rotated about the x axis.
+    A,
+    /// A horizontal plane rotated about the y axis.
+    B,
+    /// A vertical or horizontal plane rotated about the z axis.
+    C,
+}
+
+impl PlaneClass {
+    /// The name used in graph files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlaneClass::Frontal => "frontal",
+            PlaneClass::VerticalLeft => "vertical_left",
+            PlaneClass::VerticalRight => "vertical_right",
+            PlaneClass::HorizontalLower => "horizontal_lower",
+            PlaneClass::HorizontalUpper => "horizontal_upper",
+            PlaneClass::Oblique(ObliqueType::A) => "oblique_a",
+            PlaneClass::Oblique(ObliqueType::B) => "oblique_b",
+            PlaneClass::Oblique(ObliqueType::C) => "oblique_c",
+            PlaneClass::Unclassified => "unclassified",
+        }
+    }
+}
+
+/// What the scene knows about one segment's plane.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plane {
+    /// The segment's label.
+    pub label: u32,
+    /// The segment's name.
+    pub name: String,
+    /// Its class.
+    pub class: PlaneClass,
+    /// Why it got that class ("crosses the horizon left of V", "set by the user").
+    pub reason: String,
+    /// The master plane it touches, if any (`None` for the main plane and free planes).
+    pub master: Option<u32>,
+    /// The contact point in pixels at the evaluated scale, if any.
+    pub contact: Option<[f64; 2]>,
+    /// Depth in the touching-plane tree (0 for the main plane).
+    pub depth: Option<u32>,
+}
+
+/// The perspective scene of a painting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// Raster size the coordinates refer to.
+    pub size: (usize, usize),
+    /// The vanishing point V in pixels (`x` right, `y` down); may lie outside the image.
+    pub vanishing_point: [f64; 2],
+    /// Confidence of an automatic estimate in [0, 1]; 1 for a manual point.
+    pub confidence: f64,
+    /// Planes, sorted by label.
+    pub planes: Vec<Plane>,
+    /// The main (floor) plane's label.
+    pub main_plane: Option<u32>,
+    /// Remarks for the user (segments that need a class, ignored contacts…).
+    pub notes: Vec<String>,
+}
+
+impl Scene {
+    /// A scene with only a vanishing point.
+    pub fn new(size: (usize, usize), vanishing_point: [f64; 2], confidence: f64) -> Self {
+        Self {
+            size,
+            vanishing_point,
+            confidence,
+            planes: Vec::new(),
+            main_plane: None,
+            notes: Vec::new(),
+        }
+    }
+
+    /// The plane of segment `label`.
+    pub fn plane(&self, label: u32) -> Option<&Plane> {
+        self.planes.iter().find(|p| p.label == label)
+    }
+
+    /// Approximate bytes held.
+    pub fn byte_size(&self) -> usize {
+        200 + self
+            .planes
+            .iter()
+            .map(|p| 96 + p.name.len() + p.reason.len())
+            .sum::<usize>()
+            + self.notes.iter().map(String::len).sum::<usize>()
+    }
+
+    /// A readable multi-line report.
+    pub fn report(&self) -> String {
+        let mut s = String::new();
+        let [vx, vy] = self.vanishing_point;
+        let _ = writeln!(
+            s,
+            "vanishing point ({vx:.1}, {vy:.1}) px in {}x{}, confidence {:.2}",
+            self.size.0, self.size.1, self.confidence
+        );
+        if let Some(main) = self.main_plane {
+            let name = self.plane(main).map_or("?", |p| p.name.as_str());
+            let _ = writeln!(s, "main plane: {name} (label {main})");
+        }
+        for p in &self.planes {
+            let _ = write!(s, "  {:<24} {:<17} {}", p.name, p.class.name(), p.reason);
+            if let Some(m) = p.master {
+                let master = self.plane(m).map_or("?", |q| q.name.as_str());
+                let _ = write!(s, "; touches {master}");
+            }
+            if let Some([x, y]) = p.contact {
+                let _ = write!(s, " at ({x:.0}, {y:.0})");
+            }
+            if let Some(d) = p.depth {
+                let _ = write!(s, "; tree depth {d}");
+            }
+            s.push('\n');
+        }
+        for n in &self.notes {
+            let _ = writeln!(s, "note: {n}");
+        }
+        s
+    }
+}

@@ -1,0 +1,119 @@
+//! Tiny inputs of every port type, so that registry-wide tests (here and in
+//! the engine) can evaluate any node without knowing it.
+//!
+//! Source nodes get a tiny file of the kind their `path` parameter expects,
+//! chosen by node kind in [`tiny_file`].
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use crate::node::{
+    CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, Params, SourceFile,
+};
+use crate::raster::Raster;
+use crate::scene::Scene;
+use crate::value::{FileBlob, Labels, Mesh, PortType, RgbImage, Value};
+
+/// Side of the tiny rasters.
+pub const TINY: usize = 8;
+
+/// A small, non-trivial value of `ty`.
+pub fn tiny_value(ty: PortType) -> Value {
+    let n = TINY;
+    match ty {
+        PortType::Rgb => Value::Rgb(Arc::new(RgbImage::Srgb8(Raster::from_fn(n, n, |x, y| {
+            [(x * 30) as u8, (y * 30) as u8, 128]
+        })))),
+        PortType::Gray => Value::Gray(Arc::new(Raster::from_fn(n, n, |x, y| {
+            (x + y) as f32 / (2 * n) as f32
+        }))),
+        PortType::Height => {
+            Value::Height(Arc::new(Raster::from_fn(n, n, |x, _| x as f32 / n as f32)))
+        }
+        PortType::Labels => Value::Labels(Arc::new(tiny_labels())),
+        PortType::Mask => Value::Mask(Arc::new(Raster::from_fn(n, n, |x, y| {
+            (2..6).contains(&x) && (2..6).contains(&y)
+        }))),
+        PortType::Normals => Value::Normals(Arc::new(Raster::filled(n, n, [0.0, 0.0, 1.0]))),
+        PortType::Scene => Value::Scene(Arc::new(Scene::new((n, n), [4.0, 2.0], 1.0))),
+        PortType::Light => Value::Light([0.0, 0.0, 1.0]),
+        PortType::Mesh => Value::Mesh(Arc::new(Mesh {
+            vertices: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        })),
+        PortType::Scalar => Value::Scalar(0.5),
+        PortType::File => Value::File(Arc::new(FileBlob {
+            bytes: b"x".to_vec(),
+            extension: "txt",
+            summary: "tiny".into(),
+        })),
+    }
+}
+
+/// Two segments: a floor (bottom half) and a square standing on it.
+pub fn tiny_labels() -> Labels {
+    let n = TINY;
+    Labels::from_raster(Raster::from_fn(n, n, |x, y| {
+        if (2..6).contains(&x) && (1..5).contains(&y) {
+            2
+        } else {
+            1
+        }
+    }))
+}
+
+fn png(img: image::DynamicImage) -> Vec<u8> {
+    let mut out = Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .expect("encoding a tiny PNG in memory cannot fail");
+    out.into_inner()
+}
+
+/// A tiny file for the `path` parameter of a source node of `kind`.
+pub fn tiny_file(kind: &str) -> SourceFile {
+    let n = TINY as u32;
+    let bytes =
+        match kind {
+            "load_labels" => png(image::GrayImage::from_fn(n, n, |x, _| {
+                image::Luma([if x < 4 { 10 } else { 20 }])
+            })
+            .into()),
+            _ => png(image::RgbImage::from_fn(n, n, |x, y| {
+                image::Rgb([(x * 30) as u8, (y * 30) as u8, 99])
+            })
+            .into()),
+        };
+    SourceFile {
+        path: PathBuf::from(format!("tiny-{kind}.png")),
+        bytes: bytes.into(),
+    }
+}
+
+/// Evaluates `node` with tiny inputs on every port and default parameters.
+pub fn eval_tiny(node: &dyn Node) -> Result<Outputs, NodeError> {
+    let inputs: Vec<Option<Value>> = node
+        .inputs()
+        .iter()
+        .map(|p| Some(tiny_value(p.ty)))
+        .collect();
+    let values: Vec<_> = node
+        .params()
+        .iter()
+        .map(|p| p.kind.default_value())
+        .collect();
+    let mut files = BTreeMap::new();
+    for p in node.params() {
+        if matches!(p.kind, ParamKind::Path) {
+            files.insert(p.name.to_string(), tiny_file(node.kind()));
+        }
+    }
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+    node.eval(
+        &Inputs::new(node.inputs(), &inputs),
+        &Params::new(node.params(), &values, &files),
+        &ctx,
+    )
+}
