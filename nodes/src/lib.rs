@@ -14,13 +14,15 @@
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`save_height`], [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
+//!   [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod detail;
 pub mod export_stl;
 pub mod lab_lightness;
 pub mod load_image;
@@ -45,6 +47,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
 ];

@@ -1,0 +1,405 @@
+//! The command line (SPEC §6): `run`, `validate`, `nodes`.
+//!
+//! Exit codes: 0 success; 1 the evaluation failed or outputs could not be
+//! written; 2 the command line or the graph is invalid. Errors go to stderr
+//! as one sentence each, naming the file, node and parameter; no partial
+//! output file is ever left behind.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::engine::{Engine, EngineConfig, Event, Request};
+use crate::graph::{self, Graph, GraphError, params::from_cli_text, split_target};
+use crate::output::{Written, write_atomic, write_outputs};
+use crate::report;
+
+/// rilievo: turn the photograph of a painting into a tactile bas-relief.
+#[derive(Parser, Debug)]
+#[command(name = "rilievo", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Evaluate a graph and write its outputs.
+    Run(RunArgs),
+    /// Check a graph file without evaluating it.
+    Validate {
+        /// The graph file (.ron).
+        graph: PathBuf,
+    },
+    /// List the node kinds with their ports and parameters.
+    Nodes {
+        /// As Markdown tables (the README's node table).
+        #[arg(long, conflicts_with = "json")]
+        markdown: bool,
+        /// As JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// The graph file (.ron).
+    graph: PathBuf,
+    /// Bind a graph input to a file: NAME=PATH (PATH relative to the current folder).
+    #[arg(long = "input", value_name = "NAME=PATH")]
+    inputs: Vec<String>,
+    /// Set a parameter: NODE.PARAM=VALUE, VALUE in RON (strings may be bare words).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    sets: Vec<String>,
+    /// Apply one of the graph's variants before any --set.
+    #[arg(long)]
+    variant: Option<String>,
+    /// Preview scale in (0, 1]: 0.25 evaluates at a quarter of each side.
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+    /// Output folder (default: out/<graph name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write a JSON report of per-node timings, cache hits and stats.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Worker threads (default: all cores). Results are identical for any count.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Cache budget in MiB (default: a quarter of physical memory).
+    #[arg(long, value_name = "MIB")]
+    cache_mb: Option<usize>,
+    /// Largest image accepted, in megapixels.
+    #[arg(long, default_value_t = 200.0)]
+    max_megapixels: f64,
+}
+
+/// An error for the user, with its exit code.
+#[derive(Debug)]
+pub struct CliError {
+    code: u8,
+    message: String,
+}
+
+impl CliError {
+    fn usage(message: impl Into<String>) -> Self {
+        Self {
+            code: 2,
+            message: message.into(),
+        }
+    }
+    fn failed(message: impl Into<String>) -> Self {
+        Self {
+            code: 1,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<GraphError> for CliError {
+    fn from(e: GraphError) -> Self {
+        Self::usage(e.to_string())
+    }
+}
+
+/// Parses the command line, runs it, prints errors once; the process exit code.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            for line in e.message.lines() {
+                eprintln!("error: {line}");
+            }
+            ExitCode::from(e.code)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Run(args) => run_graph(args),
+        Command::Validate { graph } => {
+            let g = graph::file::load(&graph)?;
+            let unbound: Vec<&str> = g
+                .inputs
+                .iter()
+                .filter(|(_, v)| v.is_empty())
+                .map(|(k, _)| k.as_str())
+                .collect();
+            println!(
+                "{}: valid ({} nodes, {} links, {} outputs, {} variants)",
+                graph.display(),
+                g.nodes.len(),
+                g.links.len(),
+                g.outputs.len(),
+                g.variants.len()
+            );
+            if !unbound.is_empty() {
+                println!("inputs to bind with --input: {}", unbound.join(", "));
+            }
+            Ok(())
+        }
+        Command::Nodes { markdown, json } => {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&crate::catalog::json()).unwrap_or_default()
+                );
+            } else if markdown {
+                print!("{}", crate::catalog::markdown());
+            } else {
+                print!("{}", crate::catalog::text());
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Applies `--set NODE.PARAM=VALUE` items to `g`.
+pub fn apply_sets(g: &mut Graph, sets: &[String]) -> Result<(), CliError> {
+    for s in sets {
+        let (target, value) = s.split_once('=').ok_or_else(|| {
+            CliError::usage(format!("--set `{s}` is not of the form NODE.PARAM=VALUE"))
+        })?;
+        let (node, param) = split_target(target)
+            .map_err(|e| CliError::usage(format!("--set `{s}`: {}", e.message)))?;
+        let inst = g.nodes.get(node).ok_or_else(|| {
+            let known: Vec<&str> = g.nodes.keys().map(String::as_str).collect();
+            CliError::usage(format!(
+                "--set `{s}`: there is no node `{node}` in the graph (nodes: {})",
+                known.join(", ")
+            ))
+        })?;
+        let def = inst
+            .def()
+            .ok_or_else(|| CliError::usage(graph::unknown_kind(&inst.kind)))?;
+        let spec = def
+            .params()
+            .iter()
+            .find(|p| p.name == param)
+            .ok_or_else(|| {
+                CliError::usage(format!(
+                    "--set `{s}`: node `{node}`: {}",
+                    graph::unknown_param(def, param)
+                ))
+            })?;
+        let v = from_cli_text(&spec.kind, value).map_err(|m| {
+            CliError::usage(format!(
+                "--set `{s}`: node `{node}`: parameter `{param}` {m}"
+            ))
+        })?;
+        g.set_param(node, param, v)?;
+    }
+    Ok(())
+}
+
+fn parse_bindings(g: &Graph, items: &[String]) -> Result<BTreeMap<String, PathBuf>, CliError> {
+    let mut out = BTreeMap::new();
+    for item in items {
+        let (name, path) = item.split_once('=').ok_or_else(|| {
+            CliError::usage(format!("--input `{item}` is not of the form NAME=PATH"))
+        })?;
+        if !g.inputs.contains_key(name) {
+            let known: Vec<&str> = g.inputs.keys().map(String::as_str).collect();
+            return Err(CliError::usage(format!(
+                "--input `{item}`: the graph has no input `{name}` (inputs: {})",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            )));
+        }
+        out.insert(name.to_string(), PathBuf::from(path));
+    }
+    Ok(out)
+}
+
+struct Progress {
+    multi: MultiProgress,
+    total: ProgressBar,
+    bars: Mutex<HashMap<String, ProgressBar>>,
+    kinds: HashMap<String, String>,
+}
+
+impl Progress {
+    fn new(g: &Graph, quiet: bool) -> Self {
+        let multi = MultiProgress::with_draw_target(if quiet {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        });
+        let total = multi.add(ProgressBar::new(g.nodes.len() as u64));
+        total.set_style(
+            ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} nodes {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        total.set_prefix("rilievo");
+        Self {
+            multi,
+            total,
+            bars: Mutex::new(HashMap::new()),
+            kinds: g
+                .nodes
+                .iter()
+                .map(|(k, v)| (k.clone(), v.kind.clone()))
+                .collect(),
+        }
+    }
+
+    fn on(&self, e: &Event) {
+        let mut bars = self
+            .bars
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match e {
+            Event::Started { node } => {
+                let bar = self.multi.add(ProgressBar::new(1000));
+                bar.set_style(
+                    ProgressStyle::with_template("{prefix:>8} [{bar:30}] {percent:>3}% {msg}")
+                        .unwrap_or_else(|_| ProgressStyle::default_bar())
+                        .progress_chars("=> "),
+                );
+                bar.set_message(format!(
+                    "{node} ({})",
+                    self.kinds.get(node).map_or("", String::as_str)
+                ));
+                bar.enable_steady_tick(Duration::from_millis(200));
+                bars.insert(node.clone(), bar);
+            }
+            Event::Progress { node, fraction } => {
+                if let Some(b) = bars.get(node) {
+                    b.set_position((fraction * 1000.0) as u64);
+                }
+            }
+            Event::Finished { node, .. } | Event::Failed { node, .. } => {
+                if let Some(b) = bars.remove(node) {
+                    b.finish_and_clear();
+                    self.multi.remove(&b);
+                }
+                self.total.inc(1);
+            }
+        }
+    }
+
+    fn finish(&self) {
+        self.total.finish_and_clear();
+        let _ = self.multi.clear();
+    }
+}
+
+fn run_graph(args: RunArgs) -> Result<(), CliError> {
+    let mut g = graph::file::load(&args.graph)?;
+    if let Some(v) = &args.variant {
+        g.apply_variant(v)?;
+    }
+    apply_sets(&mut g, &args.sets)?;
+    g.validate()?;
+    let bindings = parse_bindings(&g, &args.inputs)?;
+    if !(args.scale > 0.0 && args.scale <= 1.0) {
+        return Err(CliError::usage(format!(
+            "--scale must be in (0, 1], got {}",
+            args.scale
+        )));
+    }
+    if !(args.max_megapixels > 0.0) {
+        return Err(CliError::usage("--max-megapixels must be positive"));
+    }
+    if g.outputs.is_empty() {
+        return Err(CliError::usage(format!(
+            "{}: the graph declares no outputs, so there is nothing to write",
+            args.graph.display()
+        )));
+    }
+    let out_dir = args.out.clone().unwrap_or_else(|| {
+        let stem = args
+            .graph
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("graph");
+        Path::new("out").join(stem)
+    });
+    let mut config = EngineConfig::default();
+    if let Some(mb) = args.cache_mb {
+        config.cache_budget = mb << 20;
+    }
+    config.limits.max_pixels = (args.max_megapixels * 1e6) as u64;
+    let engine = Engine::new(config);
+    let progress = Progress::new(&g, args.quiet);
+    let on_event = |e: &Event| progress.on(e);
+    let request = Request {
+        graph: &g,
+        targets: Vec::new(),
+        scale: args.scale,
+        bindings,
+        cancel: Default::default(),
+        events: Some(&on_event),
+    };
+    let eval = match args.threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .thread_name(|i| format!("rilievo-worker-{i}"))
+                .build()
+                .map_err(|e| CliError::usage(format!("cannot start {n} threads ({e})")))?;
+            pool.install(|| engine.evaluate(&request))
+        }
+        None => engine.evaluate(&request),
+    }?;
+    progress.finish();
+
+    let graph_name = args.graph.display().to_string();
+    let result = if eval.ok() {
+        write_outputs(&g, &eval, &out_dir).map_err(CliError::failed)
+    } else {
+        let msgs: Vec<String> = eval.errors().iter().map(ToString::to_string).collect();
+        Err(CliError::failed(if msgs.is_empty() {
+            "the evaluation was cancelled".to_string()
+        } else {
+            format!("{}\nno output was written", msgs.join("\n"))
+        }))
+    };
+    let written: Vec<Written> = result.as_ref().map(Clone::clone).unwrap_or_default();
+    if let Some(path) = &args.report {
+        let err = result.as_ref().err().map(|e| e.message.as_str());
+        let json = report::json_report(
+            &graph_name,
+            args.variant.as_deref(),
+            args.scale,
+            &eval,
+            &written,
+            err,
+        );
+        let text = serde_json::to_string_pretty(&json).unwrap_or_default();
+        write_atomic(path, text.as_bytes()).map_err(CliError::failed)?;
+    }
+    if !args.quiet {
+        print!("{}", report::timings_table(&eval));
+        for w in &written {
+            println!(
+                "wrote {} ({} bytes): {}",
+                w.path.display(),
+                w.bytes,
+                w.summary
+            );
+        }
+    }
+    result.map(|_| ())
+}
