@@ -22,7 +22,9 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod albedo;
 pub mod detail;
+pub mod inflate;
 pub mod export_stl;
 pub mod lab_lightness;
 pub mod load_image;
@@ -32,6 +34,7 @@ pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+pub mod segments;
 pub mod testing;
 pub mod value;
 
@@ -47,6 +50,8 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &albedo::Albedo,
+    &inflate::Inflate,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

@@ -1,0 +1,544 @@
+//! `albedo` (paper §2.1, Eq. 1): albedo normalisation, `Υᵢ = Υ_Lᵢ / ρᵢ`.
+//!
+//! Each segment's lightness is divided by that segment's albedo ρᵢ and the
+//! result clamped to [0, 1]. By default ρᵢ is a high percentile (99th) of the
+//! segment's own lightness — the brightest, least shaded paint of the
+//! segment stands for "fully lit" — and any segment can be given an explicit
+//! ρ instead. Unlabelled pixels (label 0) belong to no segment: they are not
+//! divided (ρ = 1), only clamped to [0, 1]. Non-finite gray values count as 0.
+//!
+//! The percentile is exact, with numpy's default ("linear") definition:
+//! position `p/100·(n−1)` in the sorted values, interpolated between its two
+//! neighbours. It is found without sorting: one pass finds each segment's
+//! value range, a second builds a per-segment histogram over that range (on
+//! the order-preserving integer image of the `f32` bits), and a third gathers
+//! only the pixels of the one or two bins that hold the wanted ranks, where a
+//! selection finishes the job. All passes are parallel with integer
+//! reductions, so the result does not depend on the thread count.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::node::{
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
+    param_error,
+};
+use crate::raster::Raster;
+use crate::segments::{self, Dense};
+use crate::value::{Labels, PortType, Stat, Value};
+
+/// The smallest albedo used: a black segment would otherwise divide by zero.
+pub const MIN_ALBEDO: f64 = 1e-3;
+
+/// Pixels per parallel work item (fixed, so chunking never depends on threads).
+const CHUNK: usize = 1 << 16;
+
+/// Histogram counters shared out among all segments (≈ 2 MB of `u32`).
+const HIST_BUDGET: usize = 1 << 19;
+
+/// The order-preserving `u32` image of a finite `f32` (−0.0 folded to 0.0).
+#[inline(always)]
+fn key(v: f32) -> u32 {
+    let v = if v.is_finite() { v + 0.0 } else { 0.0 };
+    let b = v.to_bits();
+    if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+#[inline(always)]
+fn unkey(k: u32) -> f32 {
+    f32::from_bits(if k & 0x8000_0000 != 0 {
+        k & 0x7fff_ffff
+    } else {
+        !k
+    })
+}
+
+/// One segment's range and histogram layout.
+#[derive(Clone, Copy, Debug)]
+struct Range {
+    count: u32,
+    min: u32,
+    max: u32,
+}
+
+/// Where the wanted ranks of one segment fall.
+#[derive(Clone, Copy, Debug, Default)]
+struct Want {
+    /// Ranks (0-based, ascending) of the two values to interpolate.
+    k0: u32,
+    k1: u32,
+    /// Bins holding them, and the number of values in lower bins.
+    bin0: u32,
+    bin1: u32,
+    below: u32,
+    /// Values in bins `bin0..=bin1`.
+    gathered: u32,
+}
+
+/// The exact `percentile` (0–100, numpy's linear definition) of the gray
+/// values of every segment: entry `i` is for `labels.segments[i]`, `None`
+/// for a segment without pixels.
+pub fn segment_percentiles(gray: &Raster<f32>, labels: &Labels, percentile: f64) -> Vec<Option<f64>> {
+    let dense = segments::dense(labels);
+    let g = gray.data();
+    let n_idx = dense.count;
+
+    // Pass 1: count, min and max key per segment.
+    let ranges = g
+        .par_chunks(CHUNK)
+        .zip(dense.pixels.par_chunks(CHUNK))
+        .fold(
+            || vec![(0u32, u32::MAX, 0u32); n_idx],
+            |mut acc, (gc, lc)| {
+                for (&v, &l) in gc.iter().zip(lc) {
+                    let e = &mut acc[dense.index(l)];
+                    let k = key(v);
+                    e.0 += 1;
+                    e.1 = e.1.min(k);
+                    e.2 = e.2.max(k);
+                }
+                acc
+            },
+        )
+        .reduce_with(|mut a, b| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x = (x.0 + y.0, x.1.min(y.1), x.2.max(y.2));
+            }
+            a
+        })
+        .unwrap_or_else(|| vec![(0, u32::MAX, 0); n_idx]);
+    let ranges: Vec<Range> = ranges
+        .into_iter()
+        .map(|(count, min, max)| Range { count, min, max })
+        .collect();
+
+    // Pass 2: a histogram of `bins` bins over each segment's key range.
+    let bins_log2 = (HIST_BUDGET / n_idx).clamp(16, 4096).ilog2();
+    let bins = 1usize << bins_log2;
+    let shifts: Vec<u32> = ranges
+        .iter()
+        .map(|r| {
+            let span = r.max.saturating_sub(r.min);
+            (32 - span.leading_zeros()).saturating_sub(bins_log2)
+        })
+        .collect();
+    let bin_of = |idx: usize, k: u32| ((k - ranges[idx].min) >> shifts[idx]) as usize;
+    let hist = g
+        .par_chunks(CHUNK)
+        .zip(dense.pixels.par_chunks(CHUNK))
+        .fold(
+            || vec![0u32; n_idx * bins],
+            |mut h, (gc, lc)| {
+                for (&v, &l) in gc.iter().zip(lc) {
+                    let i = dense.index(l);
+                    if i != 0 {
+                        h[i * bins + bin_of(i, key(v))] += 1;
+                    }
+                }
+                h
+            },
+        )
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+            a
+        })
+        .unwrap_or_else(|| vec![0; n_idx * bins]);
+
+    // Which bins hold the two ranks to interpolate.
+    let p = percentile.clamp(0.0, 100.0) / 100.0;
+    let wants: Vec<Option<Want>> = (0..n_idx)
+        .map(|i| {
+            let r = ranges[i];
+            if i == 0 || r.count == 0 {
+                return None;
+            }
+            let pos = p * f64::from(r.count - 1);
+            let k0 = (pos.floor() as u32).min(r.count - 1);
+            let k1 = (k0 + 1).min(r.count - 1);
+            let h = &hist[i * bins..(i + 1) * bins];
+            let (mut below, mut acc) = (0u32, 0u32);
+            let (mut bin0, mut bin1) = (None, None);
+            for (b, &c) in h.iter().enumerate() {
+                if bin0.is_none() && acc + c > k0 {
+                    bin0 = Some(b as u32);
+                    below = acc;
+                }
+                if acc + c > k1 {
+                    bin1 = Some(b as u32);
+                    break;
+                }
+                acc += c;
+            }
+            let (bin0, bin1) = (bin0?, bin1?);
+            let gathered = h[bin0 as usize..=bin1 as usize].iter().sum();
+            Some(Want {
+                k0,
+                k1,
+                bin0,
+                bin1,
+                below,
+                gathered,
+            })
+        })
+        .collect();
+
+    // Pass 3: gather the keys of the wanted bins, grouped by segment.
+    let mut offsets = vec![0usize; n_idx + 1];
+    for i in 0..n_idx {
+        offsets[i + 1] = offsets[i] + wants[i].map_or(0, |w| w.gathered as usize);
+    }
+    let per_chunk: Vec<Vec<(u32, u32)>> = g
+        .par_chunks(CHUNK)
+        .zip(dense.pixels.par_chunks(CHUNK))
+        .map(|(gc, lc)| {
+            let mut out = Vec::new();
+            for (&v, &l) in gc.iter().zip(lc) {
+                let i = dense.index(l);
+                if let Some(w) = &wants[i] {
+                    let k = key(v);
+                    let b = bin_of(i, k) as u32;
+                    if b >= w.bin0 && b <= w.bin1 {
+                        out.push((i as u32, k));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let mut gathered = vec![0u32; offsets[n_idx]];
+    let mut fill = offsets.clone();
+    for (i, k) in per_chunk.into_iter().flatten() {
+        gathered[fill[i as usize]] = k;
+        fill[i as usize] += 1;
+    }
+
+    labels
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(s, _)| {
+            let i = Dense::of_segment(s);
+            let w = wants[i]?;
+            let slice = &mut gathered[offsets[i]..offsets[i + 1]];
+            let j0 = (w.k0 - w.below) as usize;
+            let j1 = (w.k1 - w.below) as usize;
+            let (_, &mut v0, rest) = slice.select_nth_unstable(j0);
+            let v1 = if j1 == j0 {
+                v0
+            } else {
+                // The next rank is the smallest value above position j0.
+                rest.iter().copied().min().unwrap_or(v0)
+            };
+            let (a, b) = (f64::from(unkey(v0)), f64::from(unkey(v1)));
+            let t = p * f64::from(ranges[i].count - 1) - f64::from(w.k0);
+            Some(a + (b - a) * t)
+        })
+        .collect()
+}
+
+/// Divides every pixel by its segment's albedo `rho[i]` (for
+/// `labels.segments[i]`) and clamps to [0, 1]; unlabelled pixels keep their
+/// value (clamped). Returns the image and the number of clamped pixels.
+pub fn normalise(gray: &Raster<f32>, labels: &Labels, rho: &[f64]) -> (Raster<f32>, u64) {
+    let dense = segments::dense(labels);
+    let mut div = vec![1f32; dense.count];
+    for (s, &r) in rho.iter().enumerate() {
+        div[Dense::of_segment(s)] = r.max(MIN_ALBEDO) as f32;
+    }
+    let (w, h) = gray.size();
+    let mut out = vec![0f32; w * h];
+    let clamped: u64 = out
+        .par_chunks_mut(CHUNK)
+        .zip(gray.data().par_chunks(CHUNK))
+        .zip(dense.pixels.par_chunks(CHUNK))
+        .map(|((o, gc), lc)| {
+            let mut n = 0u64;
+            for ((o, &v), &l) in o.iter_mut().zip(gc).zip(lc) {
+                let v = if v.is_finite() { v } else { 0.0 };
+                let y = v / div[dense.index(l)];
+                n += u64::from(y > 1.0);
+                *o = y.clamp(0.0, 1.0);
+            }
+            n
+        })
+        .sum();
+    (
+        Raster::from_vec(w, h, out).expect("one value per pixel"),
+        clamped,
+    )
+}
+
+/// The `albedo` node.
+pub struct Albedo;
+
+const INPUTS: &[PortSpec] = &[
+    PortSpec::new("gray", PortType::Gray, "lightness Υ_L (L*/100)"),
+    PortSpec::new("labels", PortType::Labels, "the segments Cᵢ"),
+];
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "y",
+    PortType::Gray,
+    "albedo-normalised brightness Υ in [0, 1]",
+)];
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "percentile",
+        kind: ParamKind::Float {
+            default: 99.0,
+            min: 0.0,
+            max: 100.0,
+            unit: "%",
+        },
+        doc: "ρᵢ of a segment is this percentile of its lightness (exact, numpy's linear definition)",
+    },
+    ParamSpec {
+        name: "albedo",
+        kind: ParamKind::Map {
+            value: &ParamKind::Float {
+                default: 1.0,
+                min: MIN_ALBEDO,
+                max: 10.0,
+                unit: "",
+            },
+        },
+        doc: "explicit ρ per segment (segment name or label → ρ), instead of the percentile",
+    },
+];
+
+impl Node for Albedo {
+    fn kind(&self) -> &'static str {
+        "albedo"
+    }
+    fn label(&self) -> &'static str {
+        "Albedo normalisation"
+    }
+    fn category(&self) -> &'static str {
+        "Image"
+    }
+    fn doc(&self) -> &'static str {
+        "Divides each segment's lightness by its albedo ρᵢ and clamps to [0, 1] (paper §2.1, \
+         Eq. 1). ρᵢ is a percentile of the segment's lightness (99th by default) or set per \
+         segment; unlabelled pixels are only clamped."
+    }
+    fn inputs(&self) -> &'static [PortSpec] {
+        INPUTS
+    }
+    fn outputs(&self) -> &'static [PortSpec] {
+        OUTPUTS
+    }
+    fn params(&self) -> &'static [ParamSpec] {
+        PARAMS
+    }
+    fn eval(
+        &self,
+        inputs: &Inputs<'_>,
+        params: &Params<'_>,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Outputs, NodeError> {
+        let gray = inputs.gray("gray")?;
+        let labels = inputs.labels("labels")?;
+        if gray.size() != labels.raster.size() {
+            return Err(NodeError::Invalid(format!(
+                "input `labels` is {}×{} but `gray` is {}×{}: they must be the same size",
+                labels.raster.width(),
+                labels.raster.height(),
+                gray.width(),
+                gray.height()
+            )));
+        }
+        let percentile = params.float("percentile")?;
+        let mut explicit: Vec<Option<f64>> = vec![None; labels.segments.len()];
+        for (name, v) in params.map("albedo")? {
+            let seg = labels.find(name).ok_or_else(|| {
+                param_error(
+                    "albedo",
+                    format!(
+                        "names segment \"{name}\", which is not in the label map; known segments: {}",
+                        segments::known_names(labels)
+                    ),
+                )
+            })?;
+            let i = labels
+                .segments
+                .iter()
+                .position(|s| s.label == seg.label)
+                .expect("find returned one of the segments");
+            if let crate::node::ParamValue::Float(r) = v {
+                explicit[i] = Some(*r);
+            }
+        }
+        ctx.progress(0.0)?;
+        let pct = if explicit.iter().all(Option::is_some) {
+            vec![None; labels.segments.len()]
+        } else {
+            segment_percentiles(gray, labels, percentile)
+        };
+        ctx.progress(0.7)?;
+        let mut report = String::new();
+        let mut floored = 0;
+        let rho: Vec<f64> = labels
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let (r, how) = match (explicit[i], pct[i]) {
+                    (Some(r), _) => (r, "set".to_string()),
+                    (None, Some(p)) => (p, format!("p{percentile}")),
+                    (None, None) => (1.0, "no pixels".to_string()),
+                };
+                if r < MIN_ALBEDO {
+                    floored += 1;
+                }
+                if i < 200 {
+                    report.push_str(&format!("{}: ρ = {:.4} ({how})\n", s.name, r.max(MIN_ALBEDO)));
+                }
+                r
+            })
+            .collect();
+        let (y, clamped) = normalise(gray, labels, &rho);
+        Ok(Outputs::new(vec![Value::Gray(Arc::new(y))])
+            .with_stat("albedo", Stat::Text(report))
+            .with_stat("clamped_pixels", Stat::Int(clamped as i64))
+            .with_stat("segments_floored", Stat::Int(floored)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// numpy's default percentile, by sorting.
+    fn percentile_sorted(mut v: Vec<f32>, p: f64) -> f64 {
+        v.sort_by(f32::total_cmp);
+        let pos = p / 100.0 * (v.len() - 1) as f64;
+        let k = pos.floor() as usize;
+        let k1 = (k + 1).min(v.len() - 1);
+        let (a, b) = (f64::from(v[k]), f64::from(v[k1]));
+        a + (b - a) * (pos - k as f64)
+    }
+
+    fn lcg(s: &mut u32) -> f32 {
+        *s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (*s >> 8) as f32 / (1u32 << 24) as f32
+    }
+
+    #[test]
+    fn keys_preserve_order() {
+        let vals = [-3.0f32, -1e-30, -0.0, 0.0, 1e-30, 0.5, 1.0, 7.0];
+        for w in vals.windows(2) {
+            assert!(key(w[0]) <= key(w[1]), "{w:?}");
+            assert_eq!(unkey(key(w[1])), w[1] + 0.0);
+        }
+        assert_eq!(key(f32::NAN), key(0.0));
+    }
+
+    #[test]
+    fn percentiles_are_exact_for_many_segments_and_distributions() {
+        let (w, h) = (157, 93);
+        let mut s = 7u32;
+        // 40 segments of random shapes and very different distributions,
+        // including constant segments, heavy ties and an outlier.
+        let lab = Raster::from_fn(w, h, |x, y| ((x / 13 + 7 * (y / 11)) % 40) as u32 + 1);
+        let gray = Raster::from_fn(w, h, |x, y| {
+            let l = ((x / 13 + 7 * (y / 11)) % 40) as u32;
+            let r = lcg(&mut s);
+            match l % 5 {
+                0 => 0.25,
+                1 => (r * 4.0).floor() / 4.0,
+                2 => r * r * 1e-3,
+                3 => {
+                    if x == 13 * (x / 13) && y % 11 == 0 {
+                        1e6
+                    } else {
+                        0.3 + 0.1 * r
+                    }
+                }
+                _ => r,
+            }
+        });
+        let labels = Labels::from_raster(lab);
+        for p in [0.0, 37.5, 95.0, 99.0, 100.0] {
+            let got = segment_percentiles(&gray, &labels, p);
+            for (i, seg) in labels.segments.iter().enumerate() {
+                let vals: Vec<f32> = gray
+                    .data()
+                    .iter()
+                    .zip(labels.raster.data())
+                    .filter(|(_, l)| **l == seg.label)
+                    .map(|(v, _)| *v)
+                    .collect();
+                let want = percentile_sorted(vals, p);
+                let g = got[i].unwrap();
+                assert!((g - want).abs() <= 1e-12 * want.abs().max(1.0), "p{p} {}: {g} vs {want}", seg.name);
+            }
+        }
+    }
+
+    #[test]
+    fn divides_by_the_percentile_and_clamps() {
+        // Segment 1: values 0.1..=0.5, segment 2: constant 0.8, unlabelled: 1.5.
+        let gray = Raster::from_vec(7, 1, vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.8, 1.5]).unwrap();
+        let labels = Labels::from_raster(Raster::from_vec(7, 1, vec![1, 1, 1, 1, 1, 2, 0]).unwrap());
+        let p = segment_percentiles(&gray, &labels, 75.0);
+        assert!((p[0].unwrap() - 0.4).abs() < 1e-7);
+        assert!((p[1].unwrap() - 0.8).abs() < 1e-7);
+        let (y, clamped) = normalise(&gray, &labels, &[0.4, 0.8]);
+        let want = [0.25, 0.5, 0.75, 1.0, 1.0, 1.0, 1.0];
+        for (a, b) in y.data().iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{:?}", y.data());
+        }
+        assert_eq!(clamped, 2, "0.5/0.4 and the unlabelled 1.5");
+    }
+
+    #[test]
+    fn explicit_albedo_unknown_segment_and_size_mismatch() {
+        use crate::node::{CancelToken, Limits, ParamValue};
+        use std::collections::BTreeMap;
+        let gray = Value::Gray(Arc::new(Raster::from_vec(3, 1, vec![0.2, 0.4, 0.9]).unwrap()));
+        let labels = Value::Labels(Arc::new(Labels::from_raster(
+            Raster::from_vec(3, 1, vec![1, 1, 2]).unwrap(),
+        )));
+        let run = |albedo: BTreeMap<String, ParamValue>, gray: &Value| {
+            let inputs = [Some(gray.clone()), Some(labels.clone())];
+            let values = [ParamValue::Float(99.0), ParamValue::Map(albedo)];
+            let files = BTreeMap::new();
+            let cancel = CancelToken::new();
+            let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+            Albedo.eval(
+                &Inputs::new(INPUTS, &inputs),
+                &Params::new(PARAMS, &values, &files),
+                &ctx,
+            )
+        };
+        let mut m = BTreeMap::new();
+        m.insert("segment_1".to_string(), ParamValue::Float(0.8));
+        let out = run(m, &gray).unwrap();
+        let Value::Gray(y) = &out.values[0] else { panic!() };
+        assert!((y.data()[0] - 0.25).abs() < 1e-6 && (y.data()[1] - 0.5).abs() < 1e-6);
+        assert!((y.data()[2] - 1.0).abs() < 1e-6);
+
+        let mut m = BTreeMap::new();
+        m.insert("sky".to_string(), ParamValue::Float(0.8));
+        let err = run(m, &gray).unwrap_err().to_string();
+        assert!(err.contains("sky") && err.contains("segment_2"), "{err}");
+
+        let small = Value::Gray(Arc::new(Raster::filled(2, 1, 0.5)));
+        let err = run(BTreeMap::new(), &small).unwrap_err().to_string();
+        assert!(err.contains("same size"), "{err}");
+    }
+
+    #[test]
+    fn non_finite_gray_counts_as_zero_and_output_is_finite() {
+        let gray = Raster::from_vec(4, 1, vec![f32::NAN, f32::INFINITY, 0.5, 1.0]).unwrap();
+        let labels = Labels::from_raster(Raster::from_vec(4, 1, vec![1, 1, 1, 1]).unwrap());
+        let p = segment_percentiles(&gray, &labels, 50.0)[0].unwrap();
+        assert!((p - 0.25).abs() < 1e-7, "{p}");
+        let (y, _) = normalise(&gray, &labels, &[p]);
+        assert!(y.data().iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+    }
+}

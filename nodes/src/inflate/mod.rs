@@ -1,0 +1,320 @@
+//! `inflate` → Z_rough (paper §2.3.2): the "balloon" shape of every segment.
+//!
+//! Rough inflating gives each pixel a height proportional to its Euclidean
+//! distance from the segment outline (an exact, linear-time distance
+//! transform, [`edt`]); successive smoothing then applies a 3×3 mean filter
+//! over and over, the outline held fixed, which removes the creases the
+//! pixelated outline leaves in the distance map. Each segment is finally
+//! divided by its own maximum, so Z_rough lies in [0, 1] per segment.
+//!
+//! **Outline.** As in the reference implementation: every pixel with a
+//! 4-neighbour of another label, on both sides of the boundary, plus the
+//! image border and every unlabelled pixel. Marking both sides means a 3×3
+//! window around a free pixel never reaches another segment's free pixels,
+//! so one filter pass over the whole image smooths every segment on its own.
+//! Segments touching the image border are pinned to 0 there. A segment too
+//! thin to have a free pixel (width ≤ 2 px) stays at 0.
+//!
+//! **Amount of smoothing.** `smoothing_frac` is the standard deviation of
+//! the Gaussian that the iterated mean approaches, as a fraction of the image
+//! diagonal: one 3×3 mean adds a variance of 2/3 px² per axis, so
+//! `n = round(1.5·(smoothing_frac·diagonal)²)` iterations. The shape is then
+//! the same at every preview scale. The reference's 200 iterations at
+//! 1024×768 are `smoothing_frac ≈ 0.009`; the default 0.01 is that.
+//!
+//! **Speed.** The literal iteration costs `n` passes, and `n` grows with the
+//! square of the resolution (≈ 6 500 at 20 MP for the default). The default
+//! `fast` method is coarse-to-fine ([`smooth_fast`]): the same iteration on a
+//! 2× coarser grid for a quarter of the iterations (four fine iterations'
+//! worth of diffusion each), recursively, then bilinear prolongation and a
+//! few literal iterations at the fine level to restore the boundary layer
+//! along the true outline. See [`smooth_fast`] for its accuracy. `literal`
+//! runs the paper's iteration as written.
+
+mod edt;
+mod smooth;
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+pub use edt::edt;
+pub use smooth::{Crop, FINE_ITERATIONS, MIN_COARSE_RADIUS, Meter, smooth_fast, smooth_literal};
+
+use crate::node::{
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
+};
+use crate::raster::Raster;
+use crate::segments;
+use crate::value::{Labels, PortType, Stat, Value};
+
+/// How the smoothing is computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Coarse-to-fine, matching the literal iteration within the tolerance of [`smooth_fast`].
+    Fast,
+    /// `n` literal 3×3 mean passes.
+    Literal,
+}
+
+/// The outline mask: pixels with a 4-neighbour of another label (both sides),
+/// the image border, and unlabelled pixels. These are held at 0.
+pub fn outline_mask(labels: &Raster<u32>) -> Raster<bool> {
+    let (w, h) = labels.size();
+    let mut out = Raster::filled(w, h, false);
+    if w == 0 || h == 0 {
+        return out;
+    }
+    out.par_rows_mut().for_each(|(y, row)| {
+        let cur = labels.row(y);
+        let up = labels.row(y.saturating_sub(1));
+        let down = labels.row((y + 1).min(h - 1));
+        let edge_row = y == 0 || y + 1 == h;
+        for x in 0..w {
+            let l = cur[x];
+            let left = cur[x.saturating_sub(1)];
+            let right = cur[(x + 1).min(w - 1)];
+            row[x] = edge_row
+                || x == 0
+                || x + 1 == w
+                || l == 0
+                || l != left
+                || l != right
+                || l != up[x]
+                || l != down[x];
+        }
+    });
+    out
+}
+
+/// The number of 3×3 mean iterations equivalent to `smoothing_frac` of the
+/// diagonal of a `w × h` image: `round(1.5·σ²)` with σ in pixels.
+pub fn iterations_for(smoothing_frac: f64, w: usize, h: usize) -> usize {
+    let diag = ((w * w + h * h) as f64).sqrt();
+    let sigma = smoothing_frac.max(0.0) * diag;
+    (1.5 * sigma * sigma).round().min(1e9) as usize
+}
+
+/// Per segment (in `labels.segments` order): the bounding box
+/// `[x0, y0, x1, y1]` (exclusive ends), `None` for a segment without pixels.
+pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
+    let dense = segments::dense(labels);
+    let w = labels.raster.width().max(1);
+    let empty = [usize::MAX, usize::MAX, 0, 0];
+    let boxes = dense
+        .pixels
+        .par_chunks(w)
+        .enumerate()
+        .fold(
+            || vec![empty; dense.count],
+            |mut acc, (y, row)| {
+                for (x, &l) in row.iter().enumerate() {
+                    let b = &mut acc[dense.index(l)];
+                    b[0] = b[0].min(x);
+                    b[1] = b[1].min(y);
+                    b[2] = b[2].max(x + 1);
+                    b[3] = b[3].max(y + 1);
+                }
+                acc
+            },
+        )
+        .reduce_with(|mut a, b| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x = [x[0].min(y[0]), x[1].min(y[1]), x[2].max(y[2]), x[3].max(y[3])];
+            }
+            a
+        })
+        .unwrap_or_else(|| vec![empty; dense.count]);
+    boxes[1..]
+        .iter()
+        .map(|b| (b[2] > b[0]).then_some(*b))
+        .collect()
+}
+
+/// One segment's crop: membership, initial heights (distance to the crack)
+/// and its inscribed radius.
+fn crop_of(labels: &Labels, dist: &Raster<f32>, s: usize, b: [usize; 4]) -> (Crop, f32) {
+    let label = labels.segments[s].label;
+    let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
+    let mut inside = Vec::with_capacity(cw * ch);
+    let mut z = Vec::with_capacity(cw * ch);
+    let mut radius = 0f32;
+    for y in b[1]..b[3] {
+        let (lr, dr) = (&labels.raster.row(y)[b[0]..b[2]], &dist.row(y)[b[0]..b[2]]);
+        for (&l, &d) in lr.iter().zip(dr) {
+            inside.push(l == label);
+            // The crack lies half a pixel beyond the nearest outline pixel centre.
+            let v = if l == label { d + 0.5 } else { 0.0 };
+            radius = radius.max(v);
+            z.push(v);
+        }
+    }
+    (Crop::new(cw, ch, &inside, z), radius)
+}
+
+/// Z_rough with `iterations` 3×3 mean passes (or their fast equivalent).
+pub fn z_rough_iterations(
+    labels: &Labels,
+    iterations: usize,
+    method: Method,
+    ctx: &EvalCtx<'_>,
+) -> Result<Raster<f32>, NodeError> {
+    let (w, h) = labels.raster.size();
+    let fixed = outline_mask(&labels.raster);
+    ctx.progress(0.02)?;
+    let dist = edt(&fixed);
+    ctx.progress(0.1)?;
+    let boxes = bounding_boxes(labels);
+    let total: f64 = boxes
+        .iter()
+        .flatten()
+        .map(|b| {
+            let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
+            match method {
+                // The radius is not known yet: assume the deepest pyramid.
+                Method::Fast => smooth::fast_cost(cw, ch, iterations, f32::MAX),
+                Method::Literal => (cw * ch * iterations) as f64,
+            }
+        })
+        .sum();
+    let progress = |f: f32| ctx.progress(0.1 + 0.85 * f);
+    let meter = Meter::new(total, &progress);
+    let crops: Vec<([usize; 4], Crop)> = boxes
+        .par_iter()
+        .enumerate()
+        .filter_map(|(s, b)| b.map(|b| (s, b)))
+        .map(|(s, b)| {
+            let (mut crop, radius) = crop_of(labels, &dist, s, b);
+            match method {
+                Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
+                Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
+            }
+            Ok((b, crop))
+        })
+        .collect::<Result<_, NodeError>>()?;
+    Ok(assemble(w, h, &crops))
+}
+
+/// Writes every segment's crop into one raster, divided by the segment's maximum.
+fn assemble(w: usize, h: usize, crops: &[([usize; 4], Crop)]) -> Raster<f32> {
+    const BAND: usize = 64;
+    let scale: Vec<f32> = crops
+        .iter()
+        .map(|(_, c)| c.z.iter().copied().fold(0f32, f32::max))
+        .collect();
+    let mut out = Raster::filled(w, h, 0f32);
+    if w == 0 || h == 0 {
+        return out;
+    }
+    out.data_mut()
+        .par_chunks_mut(BAND * w)
+        .enumerate()
+        .for_each(|(band, rows)| {
+            let (y0, y1) = (band * BAND, band * BAND + rows.len() / w);
+            for ((b, crop), &m) in crops.iter().zip(&scale) {
+                if b[3] <= y0 || b[1] >= y1 || m <= 0.0 || !m.is_finite() {
+                    continue;
+                }
+                for y in b[1].max(y0)..b[3].min(y1) {
+                    let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
+                    let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
+                    let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
+                    for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
+                        if o != smooth::OUTSIDE {
+                            *d = (v / m).clamp(0.0, 1.0);
+                        }
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// Z_rough: the inflated and smoothed height of every segment, in [0, 1]
+/// per segment (the initialisation of shape from shading).
+pub fn z_rough(
+    labels: &Labels,
+    smoothing_frac: f64,
+    method: Method,
+    ctx: &EvalCtx<'_>,
+) -> Result<Raster<f32>, NodeError> {
+    let (w, h) = labels.raster.size();
+    z_rough_iterations(labels, iterations_for(smoothing_frac, w, h), method, ctx)
+}
+
+/// The `inflate` node.
+pub struct Inflate;
+
+const INPUTS: &[PortSpec] = &[PortSpec::new("labels", PortType::Labels, "the segments")];
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "z_rough",
+    PortType::Height,
+    "Z_rough, in [0, 1] per segment",
+)];
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "smoothing_frac",
+        kind: ParamKind::Float {
+            default: 0.01,
+            min: 0.0,
+            max: 0.1,
+            unit: "frac of diagonal",
+        },
+        doc: "spread of the smoothing (σ of the equivalent Gaussian) as a fraction of the image \
+              diagonal; n = 1.5·(σ in px)² mean passes",
+    },
+    ParamSpec {
+        name: "method",
+        kind: ParamKind::Choice {
+            default: "fast",
+            choices: &["fast", "literal"],
+        },
+        doc: "fast: coarse-to-fine equivalent of the iteration; literal: n 3×3 mean passes",
+    },
+];
+
+impl Node for Inflate {
+    fn kind(&self) -> &'static str {
+        "inflate"
+    }
+    fn label(&self) -> &'static str {
+        "Inflate (Z_rough)"
+    }
+    fn category(&self) -> &'static str {
+        "Volume"
+    }
+    fn doc(&self) -> &'static str {
+        "Z_rough (paper §2.3.2): height proportional to the exact Euclidean distance to the \
+         segment outline, then iterated 3x3 mean smoothing with the outline held at 0, \
+         normalised to [0, 1] per segment. Smoothing is a fraction of the image diagonal."
+    }
+    fn inputs(&self) -> &'static [PortSpec] {
+        INPUTS
+    }
+    fn outputs(&self) -> &'static [PortSpec] {
+        OUTPUTS
+    }
+    fn params(&self) -> &'static [ParamSpec] {
+        PARAMS
+    }
+    fn eval(
+        &self,
+        inputs: &Inputs<'_>,
+        params: &Params<'_>,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Outputs, NodeError> {
+        let labels = inputs.labels("labels")?;
+        let method = match params.text("method")? {
+            "literal" => Method::Literal,
+            _ => Method::Fast,
+        };
+        let (w, h) = labels.raster.size();
+        let n = iterations_for(params.float("smoothing_frac")?, w, h);
+        let z = z_rough_iterations(labels, n, method, ctx)?;
+        Ok(Outputs::new(vec![Value::Height(Arc::new(z))])
+            .with_stat("iterations", Stat::Int(n as i64)))
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,357 @@
+//! The iterated 3×3 mean of one segment with the outline held at 0,
+//! literal and coarse-to-fine.
+//!
+//! Segments are independent (each one's outline is held fixed), so each is
+//! smoothed on its own bounding box ([`Crop`]), in parallel over segments.
+//! The zero of the outline sits on the *crack* between the segment and its
+//! neighbours, not on a pixel centre: in the 3×3 window of a segment pixel,
+//! every neighbour outside the segment (or the image) counts as the negated
+//! height of its mirror image across the crack — the pixel itself for a
+//! 4-neighbour, the inside axis neighbour for a diagonal one (the
+//! cell-centred Dirichlet condition, exact for a straight outline). Placing
+//! the zero on the crack removes the half-pixel erosion of a pixel-centred
+//! outline, which is what makes the shape the same at every preview scale.
+//! A pass is the plain 3×3 mean (outside heights are 0) plus a sparse
+//! correction on the boundary pixels, clamped at 0 — which only bites on
+//! strips one pixel wide: they collapse to 0.
+//!
+//! Heights decay geometrically under the iteration; since only the shape
+//! counts (the node divides every segment by its maximum), each segment is
+//! rescaled to a maximum of 1 every [`RENORMALISE_EVERY`] passes, which
+//! changes nothing but keeps small segments from underflowing `f32`.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
+
+use crate::node::NodeError;
+
+/// Reports a fraction in [0, 1]; an `Err` (cancellation) stops the work.
+pub type Progress<'a> = &'a (dyn Fn(f32) -> Result<(), NodeError> + Sync);
+
+/// Passes between two rescalings of a segment to a maximum of 1.
+pub const RENORMALISE_EVERY: usize = 32;
+
+/// Literal passes at each level of [`smooth_fast`] after prolongation.
+pub const FINE_ITERATIONS: usize = 32;
+
+/// The fast method only coarsens while a segment's inscribed radius at the
+/// coarser level stays at least this many pixels.
+pub const MIN_COARSE_RADIUS: f32 = 12.0;
+
+/// Below this many passes the fast method runs them literally.
+const DIRECT_BELOW: usize = 2 * FINE_ITERATIONS;
+
+/// Crops with fewer pixels run their passes on one thread.
+const PAR_PIXELS: usize = 1 << 16;
+
+/// One segment's bounding box: its heights, and per pixel the count of
+/// window pixels outside the segment (`OUTSIDE` for pixels not in it).
+#[derive(Clone, Debug)]
+pub struct Crop {
+    /// Width of the box.
+    pub w: usize,
+    /// Height of the box.
+    pub h: usize,
+    /// Heights, row-major; 0 outside the segment.
+    pub z: Vec<f32>,
+    /// Per pixel: [`OUTSIDE`], or the number (0–8) of its 3×3 neighbours outside the segment.
+    pub outside: Vec<u8>,
+    /// Pixels with a neighbour outside: index, and for each outside neighbour
+    /// the pixel whose height mirrors it (`u32::MAX` pads the list).
+    boundary: Vec<(u32, [u32; 8])>,
+}
+
+/// Marks a pixel that does not belong to the crop's segment.
+pub const OUTSIDE: u8 = 255;
+
+impl Crop {
+    /// A crop from a membership mask and initial heights.
+    pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
+        let at = |x: isize, y: isize| {
+            x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && inside[y as usize * w + x as usize]
+        };
+        let mut outside = vec![OUTSIDE; w * h];
+        let mut boundary = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                if !inside[y * w + x] {
+                    continue;
+                }
+                let (xi, yi) = (x as isize, y as isize);
+                let mut c = 0u8;
+                let mut mirrors = [u32::MAX; 8];
+                for dy in -1..=1isize {
+                    for dx in -1..=1isize {
+                        if at(xi + dx, yi + dy) {
+                            continue;
+                        }
+                        // Reflect across the crack that separates p from q:
+                        // a diagonal q mirrors onto the axis neighbour that is
+                        // inside when the other one is outside; otherwise onto p.
+                        let (mx, my) = if dx != 0 && dy != 0 {
+                            match (at(xi + dx, yi), at(xi, yi + dy)) {
+                                (false, true) => (xi, yi + dy),
+                                (true, false) => (xi + dx, yi),
+                                _ => (xi, yi),
+                            }
+                        } else {
+                            (xi, yi)
+                        };
+                        mirrors[c as usize] = (my as usize * w + mx as usize) as u32;
+                        c += 1;
+                    }
+                }
+                outside[y * w + x] = c;
+                if c > 0 {
+                    boundary.push(((y * w + x) as u32, mirrors));
+                }
+            }
+        }
+        let z = z
+            .into_iter()
+            .zip(&outside)
+            .map(|(v, &o)| if o == OUTSIDE { 0.0 } else { v })
+            .collect();
+        Self { w, h, z, outside, boundary }
+    }
+
+    #[cfg(test)]
+    fn inside(&self) -> Vec<bool> {
+        self.outside.iter().map(|&o| o != OUTSIDE).collect()
+    }
+
+    fn max(&self) -> f32 {
+        self.z.iter().copied().fold(0.0, f32::max)
+    }
+
+    /// Divides by the maximum (when positive).
+    fn renormalise(&mut self) {
+        let m = self.max();
+        if m > 0.0 && m.is_finite() {
+            self.z.iter_mut().for_each(|v| *v /= m);
+        }
+    }
+}
+
+fn pass_row(src: &[f32], outside: &[u8], w: usize, h: usize, y: usize, vs: &mut [f32], out: &mut [f32]) {
+    let zero_row = |yy: isize| -> Option<&[f32]> {
+        (yy >= 0 && (yy as usize) < h).then(|| &src[yy as usize * w..(yy as usize + 1) * w])
+    };
+    let r1 = &src[y * w..(y + 1) * w];
+    match (zero_row(y as isize - 1), zero_row(y as isize + 1)) {
+        (Some(a), Some(b)) => (0..w).for_each(|x| vs[x + 1] = a[x] + r1[x] + b[x]),
+        (Some(a), None) => (0..w).for_each(|x| vs[x + 1] = a[x] + r1[x]),
+        (None, Some(b)) => (0..w).for_each(|x| vs[x + 1] = r1[x] + b[x]),
+        (None, None) => (0..w).for_each(|x| vs[x + 1] = r1[x]),
+    }
+    vs[0] = 0.0;
+    vs[w + 1] = 0.0;
+    let o = &outside[y * w..(y + 1) * w];
+    for x in 0..w {
+        let mean = (vs[x] + vs[x + 1] + vs[x + 2]) * (1.0 / 9.0);
+        out[x] = if o[x] == OUTSIDE { 0.0 } else { mean };
+    }
+}
+
+/// One pass from `src` into `dst` (same layout as `crop`).
+fn pass(crop: &Crop, dst: &mut [f32]) {
+    let (w, h) = (crop.w, crop.h);
+    if w * h >= PAR_PIXELS {
+        dst.par_chunks_exact_mut(w).enumerate().for_each_init(
+            || vec![0f32; w + 2],
+            |vs, (y, out)| pass_row(&crop.z, &crop.outside, w, h, y, vs, out),
+        );
+    } else {
+        let mut vs = vec![0f32; w + 2];
+        for (y, out) in dst.chunks_exact_mut(w).enumerate() {
+            pass_row(&crop.z, &crop.outside, w, h, y, &mut vs, out);
+        }
+    }
+    // Outside neighbours counted 0 above; they are the mirrored heights, negated.
+    for (i, mirrors) in &crop.boundary {
+        let ghosts: f32 = mirrors
+            .iter()
+            .take_while(|&&m| m != u32::MAX)
+            .map(|&m| crop.z[m as usize])
+            .sum();
+        let d = &mut dst[*i as usize];
+        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+    }
+}
+
+/// Counts pixel-passes done, for progress reports across parallel segments.
+pub struct Meter<'a> {
+    done: AtomicU64,
+    total: f64,
+    progress: Progress<'a>,
+}
+
+impl<'a> Meter<'a> {
+    /// A meter expecting `total` pixel-passes.
+    pub fn new(total: f64, progress: Progress<'a>) -> Self {
+        Self {
+            done: AtomicU64::new(0),
+            total: total.max(1.0),
+            progress,
+        }
+    }
+
+    fn add(&self, pixel_passes: u64) -> Result<(), NodeError> {
+        let d = self.done.fetch_add(pixel_passes, Ordering::Relaxed) + pixel_passes;
+        (self.progress)((d as f64 / self.total).min(1.0) as f32)
+    }
+}
+
+/// `n` literal passes on `crop`, rescaling every [`RENORMALISE_EVERY`].
+/// With `converge`, stops once a rescaled state differs from the one
+/// [`RENORMALISE_EVERY`] passes earlier by at most `converge` anywhere.
+pub fn smooth_literal(crop: &mut Crop, n: usize, converge: Option<f32>, meter: &Meter<'_>) -> Result<(), NodeError> {
+    if n == 0 || crop.z.is_empty() {
+        return Ok(());
+    }
+    crop.renormalise();
+    let mut buf = crop.z.clone();
+    let mut last = converge.map(|_| crop.z.clone());
+    let area = (crop.w * crop.h) as u64;
+    let mut i = 0;
+    while i < n {
+        let step = RENORMALISE_EVERY.min(n - i);
+        for _ in 0..step {
+            pass(crop, &mut buf);
+            std::mem::swap(&mut crop.z, &mut buf);
+        }
+        i += step;
+        crop.renormalise();
+        meter.add(area * step as u64)?;
+        if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
+            let change = prev.iter().zip(&crop.z).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            if change <= tol {
+                meter.add(area * (n - i) as u64)?;
+                break;
+            }
+            prev.copy_from_slice(&crop.z);
+        }
+    }
+    Ok(())
+}
+
+/// Half resolution: a coarse pixel belongs to the segment when most of its
+/// fine pixels do (ties: on a checkerboard of coarse pixels, so a boundary
+/// through the middle of a row of blocks is neither eroded nor dilated on
+/// average); it holds the mean height of its fine pixels in the segment.
+fn restrict(crop: &Crop) -> Crop {
+    let (w, h) = (crop.w, crop.h);
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let mut inside = vec![false; cw * ch];
+    let mut z = vec![0f32; cw * ch];
+    for cy in 0..ch {
+        for cx in 0..cw {
+            let (mut n_in, mut n_all, mut sum) = (0u32, 0u32, 0f32);
+            for y in 2 * cy..(2 * cy + 2).min(h) {
+                for x in 2 * cx..(2 * cx + 2).min(w) {
+                    n_all += 1;
+                    if crop.outside[y * w + x] != OUTSIDE {
+                        n_in += 1;
+                        sum += crop.z[y * w + x];
+                    }
+                }
+            }
+            // Blocks cut by the crop edge count missing pixels as outside.
+            let n_all = n_all.max(4);
+            let tie_in = (cx + cy) % 2 == 0;
+            if 2 * n_in > n_all || (2 * n_in == n_all && tie_in) {
+                inside[cy * cw + cx] = true;
+                z[cy * cw + cx] = sum / n_in as f32;
+            }
+        }
+    }
+    Crop::new(cw, ch, &inside, z)
+}
+
+/// Bilinear interpolation of `coarse` at the fine pixel centres of `fine`,
+/// using only coarse pixels in the segment (weights renormalised; 0 when none).
+fn prolong(coarse: &Crop, fine: &mut Crop) {
+    let (w, h, cw, ch) = (fine.w, fine.h, coarse.w, coarse.h);
+    // Fine index i sits at coarse coordinate (i + 0.5)/2 − 0.5.
+    let taps = |i: usize, n: usize| -> [(usize, f32); 2] {
+        let c = i / 2;
+        if i % 2 == 0 {
+            [(c.saturating_sub(1), 0.25), (c.min(n - 1), 0.75)]
+        } else {
+            [(c.min(n - 1), 0.75), ((c + 1).min(n - 1), 0.25)]
+        }
+    };
+    for y in 0..h {
+        let ty = taps(y, ch);
+        for x in 0..w {
+            let i = y * w + x;
+            if fine.outside[i] == OUTSIDE {
+                continue;
+            }
+            let tx = taps(x, cw);
+            let (mut acc, mut wsum) = (0f32, 0f32);
+            for &(cy, wy) in &ty {
+                for &(cx, wx) in &tx {
+                    let j = cy * cw + cx;
+                    if coarse.outside[j] != OUTSIDE {
+                        acc += wy * wx * coarse.z[j];
+                        wsum += wy * wx;
+                    }
+                }
+            }
+            fine.z[i] = if wsum > 0.0 { acc / wsum } else { 0.0 };
+        }
+    }
+}
+
+/// Expected pixel-passes of [`smooth_fast`] on a crop, for progress.
+pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
+    let area = (w * h) as f64;
+    if n < DIRECT_BELOW || radius < 2.0 * MIN_COARSE_RADIUS {
+        return area * n as f64;
+    }
+    let coarse_n = (n - FINE_ITERATIONS) / 4;
+    area * (n - 4 * coarse_n) as f64 + fast_cost(w.div_ceil(2), h.div_ceil(2), coarse_n, radius / 2.0)
+}
+
+/// The equivalent of `n` literal passes, coarse to fine.
+///
+/// While the segment's inscribed `radius` (in this level's pixels) stays at
+/// least [`MIN_COARSE_RADIUS`] at the next coarser level and `n` is at least
+/// twice [`FINE_ITERATIONS`]: restrict to half resolution ([`restrict`]),
+/// where one pass spreads as far as four fine ones, run `(n − FINE)/4`
+/// passes there by this same method, interpolate back ([`prolong`]), and run
+/// the remaining `FINE_ITERATIONS` (+ rounding) passes literally so the
+/// boundary layer settles on the true outline. At the coarsest level the
+/// passes run literally, stopping early once 32 more passes change no
+/// height by more than 1e-6 of the maximum. A segment too small to coarsen
+/// runs literally (with that early stop) at full resolution. Cost: about
+/// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is. The
+/// tests bound the difference to the literal iteration (see `inflate::tests`).
+pub fn smooth_fast(crop: &mut Crop, n: usize, radius: f32, meter: &Meter<'_>) -> Result<(), NodeError> {
+    if n < DIRECT_BELOW || radius < 2.0 * MIN_COARSE_RADIUS {
+        return smooth_literal(crop, n, Some(1e-6), meter);
+    }
+    let coarse_n = (n - FINE_ITERATIONS) / 4;
+    let fine_n = n - 4 * coarse_n;
+    let mut coarse = restrict(crop);
+    smooth_fast(&mut coarse, coarse_n, radius / 2.0, meter)?;
+    prolong(&coarse, crop);
+    smooth_literal(crop, fine_n, None, meter)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restrict_keeps_an_even_boundary_and_breaks_ties_on_a_checkerboard() {
+        // Left 3 columns in: coarse column 0 fully in, column 1 half in (ties).
+        let (w, h) = (4, 4);
+        let inside: Vec<bool> = (0..16).map(|i| i % 4 < 3).collect();
+        let c = restrict(&Crop::new(w, h, &inside, vec![1.0; 16]));
+        let got: Vec<bool> = c.inside();
+        assert_eq!(got, vec![true, false, true, true]);
+    }
+}

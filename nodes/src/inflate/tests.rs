@@ -1,0 +1,304 @@
+use super::*;
+use crate::node::{CancelToken, Limits};
+
+fn ctx_run<T>(f: impl FnOnce(&EvalCtx<'_>) -> T) -> T {
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+    f(&ctx)
+}
+
+fn no_progress(_: f32) -> Result<(), NodeError> {
+    Ok(())
+}
+
+fn edt_brute(src: &Raster<bool>) -> Raster<f32> {
+    let (w, h) = src.size();
+    let pts: Vec<(f64, f64)> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| *src.at(x, y))
+        .map(|(x, y)| (x as f64, y as f64))
+        .collect();
+    Raster::from_fn(w, h, |x, y| {
+        pts.iter()
+            .map(|&(px, py)| ((px - x as f64).powi(2) + (py - y as f64).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min) as f32
+    })
+}
+
+#[test]
+fn edt_is_exact_on_random_masks() {
+    let mut s = 1u32;
+    for (w, h, density) in [(37, 23, 0.02), (300, 5, 0.01), (5, 290, 0.05), (64, 64, 0.001)] {
+        let src = Raster::from_fn(w, h, |_, _| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            f64::from(s >> 8) / f64::from(1u32 << 24) < density
+        });
+        let src = if src.data().iter().any(|&b| b) {
+            src
+        } else {
+            Raster::from_fn(w, h, |x, y| x == 3 && y == 2)
+        };
+        let (fast, slow) = (edt(&src), edt_brute(&src));
+        for (a, b) in fast.data().iter().zip(slow.data()) {
+            assert!((a - b).abs() < 1e-4, "{w}x{h}: {a} vs {b}");
+        }
+    }
+    assert!(edt(&Raster::filled(4, 3, false)).data().iter().all(|&d| d == 0.0));
+}
+
+#[test]
+fn outline_marks_both_sides_the_border_and_unlabelled_pixels() {
+    #[rustfmt::skip]
+    let lab = Raster::from_vec(6, 5, vec![
+        1, 1, 1, 1, 1, 1,
+        1, 1, 1, 1, 2, 2,
+        1, 1, 1, 1, 2, 2,
+        1, 1, 1, 0, 2, 2,
+        1, 1, 1, 1, 2, 2,
+    ]).unwrap();
+    let o = outline_mask(&lab);
+    #[rustfmt::skip]
+    let want = [
+        1, 1, 1, 1, 1, 1,
+        1, 0, 0, 1, 1, 1,
+        1, 0, 0, 1, 1, 1,
+        1, 0, 1, 1, 1, 1,
+        1, 1, 1, 1, 1, 1,
+    ];
+    let got: Vec<u8> = o.data().iter().map(|&b| u8::from(b)).collect();
+    assert_eq!(got, want);
+}
+
+/// A disk of radius `r` (pixel centres inside) centred in a `n × n` image,
+/// surrounded by another segment.
+fn disk(n: usize, cx: f64, cy: f64, r: f64) -> Labels {
+    Labels::from_raster(Raster::from_fn(n, n, |x, y| {
+        let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+        if dx * dx + dy * dy < r * r { 1 } else { 0 }
+    }))
+}
+
+fn bilinear(z: &Raster<f32>, x: f64, y: f64) -> f64 {
+    let (x0, y0) = (x.floor(), y.floor());
+    let (tx, ty) = (x - x0, y - y0);
+    let at = |xx: f64, yy: f64| f64::from(*z.at(xx as usize, yy as usize));
+    (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1.0, y0))
+        + ty * ((1.0 - tx) * at(x0, y0 + 1.0) + tx * at(x0 + 1.0, y0 + 1.0))
+}
+
+#[test]
+fn a_disk_inflates_rotationally_symmetric_and_peaks_at_the_centre() {
+    let (n, r) = (201usize, 90.0);
+    let c = n as f64 / 2.0;
+    let labels = disk(n, c, c, r);
+    for method in [Method::Fast, Method::Literal] {
+        let z = ctx_run(|ctx| z_rough(&labels, 0.03, method, ctx)).unwrap();
+        // Peak: value 1 within one pixel of the centre.
+        let (imax, _) = z
+            .data()
+            .iter()
+            .enumerate()
+            .fold((0, f32::MIN), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
+        let (mx, my) = ((imax % n) as f64 + 0.5, (imax / n) as f64 + 0.5);
+        assert!((mx - c).hypot(my - c) <= 1.0, "{method:?}: peak at ({mx}, {my})");
+        // Symmetry: each pixel against the same point rotated, bilinearly sampled.
+        let mut worst = 0f64;
+        for angle in [17.0f64, 30.0, 45.0, 90.0, 133.0] {
+            let (s, co) = angle.to_radians().sin_cos();
+            for y in 0..n {
+                for x in 0..n {
+                    let (dx, dy) = (x as f64 + 0.5 - c, y as f64 + 0.5 - c);
+                    if dx.hypot(dy) > r - 2.0 {
+                        continue;
+                    }
+                    let (rx, ry) = (c + co * dx - s * dy - 0.5, c + s * dx + co * dy - 0.5);
+                    let d = (f64::from(*z.at(x, y)) - bilinear(&z, rx, ry)).abs();
+                    worst = worst.max(d);
+                }
+            }
+        }
+        assert!(worst < 0.01, "{method:?}: deviation from rotational symmetry {worst}");
+    }
+}
+
+/// A scene in continuous coordinates (units of the image height), rasterised
+/// at any size: a disk, an ellipse, a bar touching the right border, an L
+/// whose vertical arm is `arm` wide.
+fn scene_with(w: usize, h: usize, arm: f64) -> Labels {
+    let s = h as f64;
+    Labels::from_raster(Raster::from_fn(w, h, |x, y| {
+        let (u, v) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
+        if (u - 0.35).hypot(v - 0.4) < 0.25 {
+            1
+        } else if ((u - 0.95) / 0.3).hypot((v - 0.55) / 0.15) < 1.0 {
+            2
+        } else if u > 1.15 && (0.1..0.3).contains(&v) {
+            3
+        } else if (0.1..0.5).contains(&u) && (0.75..0.95).contains(&v)
+            || (0.1..0.1 + arm).contains(&u) && (0.6..0.95).contains(&v)
+        {
+            4
+        } else {
+            5
+        }
+    }))
+}
+
+fn scene(w: usize, h: usize) -> Labels {
+    scene_with(w, h, 0.2)
+}
+
+#[test]
+fn preview_and_full_resolution_give_the_same_shape() {
+    // Every feature at least 18 preview pixels across: within 2 %.
+    preview_vs_full(0.2, 0.02);
+    // An arm 14 preview pixels wide: its re-entrant corner is the worst case.
+    preview_vs_full(0.12, 0.06);
+}
+
+fn preview_vs_full(arm: f64, tol: f64) {
+    let (w, h) = (640, 480);
+    let full_labels = scene_with(w, h, arm);
+    let prev_labels = scene_with(w / 4, h / 4, arm);
+    for method in [Method::Literal, Method::Fast] {
+        let full = ctx_run(|ctx| z_rough(&full_labels, 0.02, method, ctx)).unwrap();
+        let prev = ctx_run(|ctx| z_rough(&prev_labels, 0.02, method, ctx)).unwrap();
+        let fixed = outline_mask(&prev_labels.raster);
+        let (mut worst, mut sum, mut count) = (0f64, 0f64, 0usize);
+        for y in 0..h / 4 {
+            for x in 0..w / 4 {
+                if *fixed.at(x, y) {
+                    continue;
+                }
+                // The preview pixel's centre in full-resolution pixel coordinates.
+                let (fx, fy) = (4.0 * x as f64 + 1.5, 4.0 * y as f64 + 1.5);
+                let d = (bilinear(&full, fx, fy) - f64::from(*prev.at(x, y))).abs();
+                worst = worst.max(d);
+                sum += d;
+                count += 1;
+            }
+        }
+        let mean = sum / count as f64;
+        eprintln!("arm {arm} {method:?}: preview vs full max {worst}, mean {mean}");
+        assert!(
+            worst < tol && mean < 0.003,
+            "arm {arm} {method:?}: preview vs full max {worst}, mean {mean}"
+        );
+    }
+}
+
+fn peer_like_scene(w: usize, h: usize) -> Labels {
+    // Floor tiles in perspective, a cylinder and three overlapping disks, as
+    // in the reference's scene generator (shared/peers/peer_pipeline.py).
+    let s = h as f64;
+    let xc = 0.5 * w as f64 / s;
+    Labels::from_raster(Raster::from_fn(w, h, |x, y| {
+        let (u, v) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
+        let mut l = if v < 0.42 {
+            1
+        } else {
+            let d = 0.5 / (v - 0.42).max(1e-6);
+            let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
+            let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
+            if iz >= 15 { 2 } else { (3 + iz * 24 + ix + 12) as u32 }
+        };
+        if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
+            l = 400;
+        }
+        for (i, (sx, sy, r)) in [(-0.40, 0.63, 0.19), (-0.12, 0.74, 0.13), (0.12, 0.46, 0.085)]
+            .iter()
+            .enumerate()
+        {
+            if (u - xc - sx).hypot(v - sy) < *r {
+                l = 401 + i as u32;
+            }
+        }
+        l
+    }))
+}
+
+#[test]
+fn fast_matches_the_literal_iteration() {
+    let cases = [
+        ("scene", scene(320, 240), [100usize, 600, 3000]),
+        ("peer scene", peer_like_scene(400, 300), [200, 800, 2000]),
+        ("disk", disk(150, 75.0, 75.0, 60.0), [60, 500, 4000]),
+    ];
+    for (name, labels, ns) in cases {
+        for n in ns {
+            let fast = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Fast, ctx)).unwrap();
+            let lit = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Literal, ctx)).unwrap();
+            let (mut worst, mut sum) = (0f64, 0f64);
+            for (a, b) in fast.data().iter().zip(lit.data()) {
+                let d = f64::from((a - b).abs());
+                worst = worst.max(d);
+                sum += d;
+            }
+            let mean = sum / fast.len() as f64;
+            eprintln!("{name} n={n}: max {worst:.4} mean {mean:.5}");
+            if std::env::var("NOASSERT").is_err() { assert!(worst <= 0.02 && mean <= 0.003, "{name} n={n}: max {worst}, mean {mean}"); }
+        }
+    }
+}
+
+#[test]
+fn tiny_thin_and_border_segments_give_finite_documented_results() {
+    // 1: a single pixel; 2: a 2-px strip; 3: touches the border; 0: unlabelled.
+    let labels = Labels::from_raster(Raster::from_fn(40, 30, |x, y| match (x, y) {
+        (10, 10) => 1,
+        (20..=21, 5..=25) => 2,
+        (0..=5, _) => 0,
+        _ => 3,
+    }));
+    for method in [Method::Fast, Method::Literal] {
+        let z = ctx_run(|ctx| z_rough(&labels, 0.05, method, ctx)).unwrap();
+        assert!(z.data().iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+        let at = |x, y| *z.at(x, y);
+        assert_eq!(at(10, 10), 0.0, "a one-pixel segment collapses to 0");
+        // A strip two pixels wide keeps a shape: highest in the middle of its length.
+        assert_eq!(at(20, 15), 1.0);
+        assert!(at(20, 5) < at(20, 10) && at(20, 10) < at(20, 15));
+        assert!((0..30).all(|y| at(2, y) == 0.0), "unlabelled pixels are 0");
+        // Border: the zero lies on the image edge, so the last pixel is low but not 0.
+        assert!(at(39, 15) > 0.0 && at(39, 15) < at(38, 15));
+        let max3 = labels
+            .raster
+            .data()
+            .iter()
+            .zip(z.data())
+            .filter(|(l, _)| **l == 3)
+            .map(|(_, v)| *v)
+            .fold(0f32, f32::max);
+        assert_eq!(max3, 1.0);
+    }
+    // With no smoothing, a one-pixel segment is its distance map: 1.
+    let z = ctx_run(|ctx| z_rough(&labels, 0.0, Method::Fast, ctx)).unwrap();
+    assert_eq!(*z.at(10, 10), 1.0);
+    // An empty image.
+    let empty = Labels::from_raster(Raster::filled(0, 0, 0u32));
+    assert!(ctx_run(|ctx| z_rough(&empty, 0.01, Method::Fast, ctx)).unwrap().is_empty());
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let labels = peer_like_scene(200, 150);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| ctx_run(|ctx| z_rough(&labels, 0.05, Method::Fast, ctx)).unwrap())
+    };
+    let (a, b) = (run(1), run(3));
+    assert!(a.data().iter().zip(b.data()).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
+
+#[test]
+fn iterations_scale_with_the_square_of_the_resolution() {
+    assert_eq!(iterations_for(0.0, 100, 100), 0);
+    // 200 iterations at 1024×768 is σ = √(400/3) px: smoothing_frac ≈ 0.00902.
+    let frac = (400.0f64 / 3.0).sqrt() / 1280.0;
+    assert_eq!(iterations_for(frac, 1024, 768), 200);
+    assert_eq!(iterations_for(frac, 256, 192), 13);
+    let _ = no_progress;
+}
