@@ -52,66 +52,62 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
-        || (vec![0usize; w], vec![0f64; w + 1], vec![0f64; w]),
-        |(v, z, f), (y, dst)| {
-            let gr = g.row(y);
-            for x in 0..w {
-                f[x] = if gr[x] == u32::MAX {
-                    f64::INFINITY
-                } else {
-                    let d = f64::from(gr[x]);
-                    d * d
-                };
-            }
-            envelope(f, v, z, dst);
-        },
+        || (vec![0usize; w], vec![(0i64, 1i64); w + 1]),
+        |(v, z), (y, dst)| envelope(g.row(y), v, z, dst),
     );
     out
 }
 
-/// One row of the envelope: `dst[x] = √ minₚ ((x − q)² + f[q])`.
-fn envelope(f: &[f64], v: &mut [usize], z: &mut [f64], dst: &mut [f32]) {
-    let n = f.len();
+/// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
+///
+/// Integer arithmetic throughout: the intersection of two parabolas is the
+/// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
+/// ~10¹² for a 20 MP image), so there is no division and no rounding.
+fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
+    let f = |q: usize| {
+        let d = i64::from(g[q]);
+        d * d
+    };
     let mut k = 0usize;
-    let mut started = false;
-    for q in 0..n {
-        if !f[q].is_finite() {
+    let mut count = 0usize;
+    for q in 0..g.len() {
+        if g[q] == u32::MAX {
             continue;
         }
-        if !started {
+        if count == 0 {
             v[0] = q;
-            z[0] = f64::NEG_INFINITY;
-            z[1] = f64::INFINITY;
-            started = true;
+            count = 1;
             continue;
         }
-        let fq = f[q] + (q * q) as f64;
+        let fq = f(q) + (q * q) as i64;
         loop {
             let p = v[k];
-            let s = (fq - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
+            let num = fq - (f(p) + (p * p) as i64);
+            let den = 2 * (q as i64 - p as i64);
             // z[0] = −∞, so the envelope never pops its first parabola.
-            if k > 0 && s <= z[k] {
+            if k > 0 && num * z[k].1 <= z[k].0 * den {
                 k -= 1;
                 continue;
             }
             k += 1;
             v[k] = q;
-            z[k] = s;
-            z[k + 1] = f64::INFINITY;
+            z[k] = (num, den);
+            count = k + 1;
             break;
         }
     }
-    if !started {
+    if count == 0 {
         dst.fill(f32::MAX);
         return;
     }
     let mut k = 0usize;
     for (x, d) in dst.iter_mut().enumerate() {
-        while z[k + 1] < x as f64 {
+        let xi = x as i64;
+        while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
             k += 1;
         }
         let p = v[k];
-        let dx = x as f64 - p as f64;
-        *d = (dx * dx + f[p]).sqrt() as f32;
+        let dx = xi - p as i64;
+        *d = ((dx * dx + f(p)) as f64).sqrt() as f32;
     }
 }

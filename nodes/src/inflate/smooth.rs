@@ -37,7 +37,7 @@ pub const FINE_ITERATIONS: usize = 32;
 
 /// The fast method only coarsens while a segment's inscribed radius at the
 /// coarser level stays at least this many pixels.
-pub const MIN_COARSE_RADIUS: f32 = 12.0;
+pub const MIN_COARSE_RADIUS: f32 = 8.0;
 
 /// Below this many passes the fast method runs them literally.
 const DIRECT_BELOW: usize = 2 * FINE_ITERATIONS;
@@ -76,6 +76,17 @@ impl Crop {
         for y in 0..h {
             for x in 0..w {
                 if !inside[y * w + x] {
+                    continue;
+                }
+                let interior = x > 0
+                    && y > 0
+                    && x + 1 < w
+                    && y + 1 < h
+                    && [y - 1, y, y + 1]
+                        .iter()
+                        .all(|&yy| inside[yy * w + x - 1..yy * w + x + 2].iter().all(|&b| b));
+                if interior {
+                    outside[y * w + x] = 0;
                     continue;
                 }
                 let (xi, yi) = (x as isize, y as isize);
@@ -129,28 +140,29 @@ impl Crop {
     fn renormalise(&mut self) {
         let m = self.max();
         if m > 0.0 && m.is_finite() {
-            self.z.iter_mut().for_each(|v| *v /= m);
+            let inv = 1.0 / m;
+            self.z.iter_mut().for_each(|v| *v *= inv);
         }
     }
 }
 
 fn pass_row(src: &[f32], outside: &[u8], w: usize, h: usize, y: usize, vs: &mut [f32], out: &mut [f32]) {
-    let zero_row = |yy: isize| -> Option<&[f32]> {
-        (yy >= 0 && (yy as usize) < h).then(|| &src[yy as usize * w..(yy as usize + 1) * w])
-    };
-    let r1 = &src[y * w..(y + 1) * w];
-    match (zero_row(y as isize - 1), zero_row(y as isize + 1)) {
-        (Some(a), Some(b)) => (0..w).for_each(|x| vs[x + 1] = a[x] + r1[x] + b[x]),
-        (Some(a), None) => (0..w).for_each(|x| vs[x + 1] = a[x] + r1[x]),
-        (None, Some(b)) => (0..w).for_each(|x| vs[x + 1] = r1[x] + b[x]),
-        (None, None) => (0..w).for_each(|x| vs[x + 1] = r1[x]),
+    let row = |yy: usize| &src[yy * w..(yy + 1) * w];
+    let r1 = row(y);
+    let inner = &mut vs[1..w + 1];
+    inner.copy_from_slice(r1);
+    if y > 0 {
+        inner.iter_mut().zip(row(y - 1)).for_each(|(v, a)| *v += a);
+    }
+    if y + 1 < h {
+        inner.iter_mut().zip(row(y + 1)).for_each(|(v, b)| *v += b);
     }
     vs[0] = 0.0;
     vs[w + 1] = 0.0;
     let o = &outside[y * w..(y + 1) * w];
-    for x in 0..w {
-        let mean = (vs[x] + vs[x + 1] + vs[x + 2]) * (1.0 / 9.0);
-        out[x] = if o[x] == OUTSIDE { 0.0 } else { mean };
+    for (((d, win), &o), _) in out.iter_mut().zip(vs.windows(3)).zip(o).zip(r1) {
+        let mean = (win[0] + win[1] + win[2]) * (1.0 / 9.0);
+        *d = if o == OUTSIDE { 0.0 } else { mean };
     }
 }
 

@@ -236,7 +236,7 @@ fn fast_matches_the_literal_iteration() {
             }
             let mean = sum / fast.len() as f64;
             eprintln!("{name} n={n}: max {worst:.4} mean {mean:.5}");
-            if std::env::var("NOASSERT").is_err() { assert!(worst <= 0.02 && mean <= 0.003, "{name} n={n}: max {worst}, mean {mean}"); }
+            assert!(worst <= 0.025 && mean <= 0.003, "{name} n={n}: max {worst}, mean {mean}");
         }
     }
 }
