@@ -21,8 +21,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::node::{
-    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
-    param_error,
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec, param_error,
 };
 use crate::raster::Raster;
 use crate::segments::{self, Dense};
@@ -83,7 +82,11 @@ struct Want {
 /// The exact `percentile` (0–100, numpy's linear definition) of the gray
 /// values of every segment: entry `i` is for `labels.segments[i]`, `None`
 /// for a segment without pixels.
-pub fn segment_percentiles(gray: &Raster<f32>, labels: &Labels, percentile: f64) -> Vec<Option<f64>> {
+pub fn segment_percentiles(
+    gray: &Raster<f32>,
+    labels: &Labels,
+    percentile: f64,
+) -> Vec<Option<f64>> {
     let dense = segments::dense(labels);
     let g = gray.data();
     let n_idx = dense.count;
@@ -395,7 +398,11 @@ impl Node for Albedo {
                     floored += 1;
                 }
                 if i < 200 {
-                    report.push_str(&format!("{}: ρ = {:.4} ({how})\n", s.name, r.max(MIN_ALBEDO)));
+                    report.push_str(&format!(
+                        "{}: ρ = {:.4} ({how})\n",
+                        s.name,
+                        r.max(MIN_ALBEDO)
+                    ));
                 }
                 r
             })
@@ -474,7 +481,11 @@ mod tests {
                     .collect();
                 let want = percentile_sorted(vals, p);
                 let g = got[i].unwrap();
-                assert!((g - want).abs() <= 1e-12 * want.abs().max(1.0), "p{p} {}: {g} vs {want}", seg.name);
+                assert!(
+                    (g - want).abs() <= 1e-12 * want.abs().max(1.0),
+                    "p{p} {}: {g} vs {want}",
+                    seg.name
+                );
             }
         }
     }
@@ -483,7 +494,8 @@ mod tests {
     fn divides_by_the_percentile_and_clamps() {
         // Segment 1: values 0.1..=0.5, segment 2: constant 0.8, unlabelled: 1.5.
         let gray = Raster::from_vec(7, 1, vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.8, 1.5]).unwrap();
-        let labels = Labels::from_raster(Raster::from_vec(7, 1, vec![1, 1, 1, 1, 1, 2, 0]).unwrap());
+        let labels =
+            Labels::from_raster(Raster::from_vec(7, 1, vec![1, 1, 1, 1, 1, 2, 0]).unwrap());
         let p = segment_percentiles(&gray, &labels, 75.0);
         assert!((p[0].unwrap() - 0.4).abs() < 1e-7);
         assert!((p[1].unwrap() - 0.8).abs() < 1e-7);
@@ -499,7 +511,9 @@ mod tests {
     fn explicit_albedo_unknown_segment_and_size_mismatch() {
         use crate::node::{CancelToken, Limits, ParamValue};
         use std::collections::BTreeMap;
-        let gray = Value::Gray(Arc::new(Raster::from_vec(3, 1, vec![0.2, 0.4, 0.9]).unwrap()));
+        let gray = Value::Gray(Arc::new(
+            Raster::from_vec(3, 1, vec![0.2, 0.4, 0.9]).unwrap(),
+        ));
         let labels = Value::Labels(Arc::new(Labels::from_raster(
             Raster::from_vec(3, 1, vec![1, 1, 2]).unwrap(),
         )));
@@ -518,7 +532,9 @@ mod tests {
         let mut m = BTreeMap::new();
         m.insert("segment_1".to_string(), ParamValue::Float(0.8));
         let out = run(m, &gray).unwrap();
-        let Value::Gray(y) = &out.values[0] else { panic!() };
+        let Value::Gray(y) = &out.values[0] else {
+            panic!()
+        };
         assert!((y.data()[0] - 0.25).abs() < 1e-6 && (y.data()[1] - 0.5).abs() < 1e-6);
         assert!((y.data()[2] - 1.0).abs() < 1e-6);
 
@@ -539,6 +555,10 @@ mod tests {
         let p = segment_percentiles(&gray, &labels, 50.0)[0].unwrap();
         assert!((p - 0.25).abs() < 1e-7, "{p}");
         let (y, _) = normalise(&gray, &labels, &[p]);
-        assert!(y.data().iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+        assert!(
+            y.data()
+                .iter()
+                .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
+        );
     }
 }

@@ -13,9 +13,10 @@
 //! - [`value`]: the closed [`Value`] enum and [`PortType`]; [`raster`]: the
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes.
+//! - [`segments`]: dense per-segment numbering shared by the per-segment nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
-//!   [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`albedo`], [`primitives`],
+//!   [`inflate`], [`light`], [`detail`], [`save_height`], [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -24,12 +25,14 @@
 
 pub mod albedo;
 pub mod detail;
-pub mod inflate;
 pub mod export_stl;
+pub mod inflate;
 pub mod lab_lightness;
+pub mod light;
 pub mod load_image;
 pub mod load_labels;
 pub mod node;
+pub mod primitives;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
@@ -51,7 +54,9 @@ pub const ALL: &[&dyn Node] = &[
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
     &albedo::Albedo,
+    &primitives::Primitives,
     &inflate::Inflate,
+    &light::Light,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

@@ -27,27 +27,30 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
                 strips[s].push(piece);
             }
         }
-        strips.into_par_iter().enumerate().for_each(|(s, mut rows)| {
-            let x0 = s * STRIP;
-            let n = rows[0].len();
-            let mut prev = vec![u32::MAX; n];
-            for (y, row) in rows.iter_mut().enumerate() {
-                let src = &sources.row(y)[x0..x0 + n];
-                for x in 0..n {
-                    let v = if src[x] { 0 } else { prev[x].saturating_add(1) };
-                    row[x] = v;
-                    prev[x] = v;
+        strips
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(s, mut rows)| {
+                let x0 = s * STRIP;
+                let n = rows[0].len();
+                let mut prev = vec![u32::MAX; n];
+                for (y, row) in rows.iter_mut().enumerate() {
+                    let src = &sources.row(y)[x0..x0 + n];
+                    for x in 0..n {
+                        let v = if src[x] { 0 } else { prev[x].saturating_add(1) };
+                        row[x] = v;
+                        prev[x] = v;
+                    }
                 }
-            }
-            prev.fill(u32::MAX);
-            for row in rows.iter_mut().rev() {
-                for x in 0..n {
-                    let v = row[x].min(prev[x].saturating_add(1));
-                    row[x] = v;
-                    prev[x] = v;
+                prev.fill(u32::MAX);
+                for row in rows.iter_mut().rev() {
+                    for x in 0..n {
+                        let v = row[x].min(prev[x].saturating_add(1));
+                        row[x] = v;
+                        prev[x] = v;
+                    }
                 }
-            }
-        });
+            });
     }
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);

@@ -120,7 +120,12 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
         )
         .reduce_with(|mut a, b| {
             for (x, y) in a.iter_mut().zip(b) {
-                *x = [x[0].min(y[0]), x[1].min(y[1]), x[2].max(y[2]), x[3].max(y[3])];
+                *x = [
+                    x[0].min(y[0]),
+                    x[1].min(y[1]),
+                    x[2].max(y[2]),
+                    x[3].max(y[3]),
+                ];
             }
             a
         })

@@ -69,7 +69,11 @@ impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
         let at = |x: isize, y: isize| {
-            x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && inside[y as usize * w + x as usize]
+            x >= 0
+                && y >= 0
+                && (x as usize) < w
+                && (y as usize) < h
+                && inside[y as usize * w + x as usize]
         };
         let mut outside = vec![OUTSIDE; w * h];
         let mut boundary = Vec::new();
@@ -124,7 +128,13 @@ impl Crop {
             .zip(&outside)
             .map(|(v, &o)| if o == OUTSIDE { 0.0 } else { v })
             .collect();
-        Self { w, h, z, outside, boundary }
+        Self {
+            w,
+            h,
+            z,
+            outside,
+            boundary,
+        }
     }
 
     #[cfg(test)]
@@ -146,7 +156,15 @@ impl Crop {
     }
 }
 
-fn pass_row(src: &[f32], outside: &[u8], w: usize, h: usize, y: usize, vs: &mut [f32], out: &mut [f32]) {
+fn pass_row(
+    src: &[f32],
+    outside: &[u8],
+    w: usize,
+    h: usize,
+    y: usize,
+    vs: &mut [f32],
+    out: &mut [f32],
+) {
     let row = |yy: usize| &src[yy * w..(yy + 1) * w];
     let r1 = row(y);
     let inner = &mut vs[1..w + 1];
@@ -218,7 +236,12 @@ impl<'a> Meter<'a> {
 /// `n` literal passes on `crop`, rescaling every [`RENORMALISE_EVERY`].
 /// With `converge`, stops once a rescaled state differs from the one
 /// [`RENORMALISE_EVERY`] passes earlier by at most `converge` anywhere.
-pub fn smooth_literal(crop: &mut Crop, n: usize, converge: Option<f32>, meter: &Meter<'_>) -> Result<(), NodeError> {
+pub fn smooth_literal(
+    crop: &mut Crop,
+    n: usize,
+    converge: Option<f32>,
+    meter: &Meter<'_>,
+) -> Result<(), NodeError> {
     if n == 0 || crop.z.is_empty() {
         return Ok(());
     }
@@ -237,7 +260,11 @@ pub fn smooth_literal(crop: &mut Crop, n: usize, converge: Option<f32>, meter: &
         crop.renormalise();
         meter.add(area * step as u64)?;
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
-            let change = prev.iter().zip(&crop.z).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            let change = prev
+                .iter()
+                .zip(&crop.z)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
             if change <= tol {
                 meter.add(area * (n - i) as u64)?;
                 break;
@@ -324,7 +351,8 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
         return area * n as f64;
     }
     let coarse_n = (n - FINE_ITERATIONS) / 4;
-    area * (n - 4 * coarse_n) as f64 + fast_cost(w.div_ceil(2), h.div_ceil(2), coarse_n, radius / 2.0)
+    area * (n - 4 * coarse_n) as f64
+        + fast_cost(w.div_ceil(2), h.div_ceil(2), coarse_n, radius / 2.0)
 }
 
 /// The equivalent of `n` literal passes, coarse to fine.
@@ -341,7 +369,12 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
 /// runs literally (with that early stop) at full resolution. Cost: about
 /// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is. The
 /// tests bound the difference to the literal iteration (see `inflate::tests`).
-pub fn smooth_fast(crop: &mut Crop, n: usize, radius: f32, meter: &Meter<'_>) -> Result<(), NodeError> {
+pub fn smooth_fast(
+    crop: &mut Crop,
+    n: usize,
+    radius: f32,
+    meter: &Meter<'_>,
+) -> Result<(), NodeError> {
     if n < DIRECT_BELOW || radius < 2.0 * MIN_COARSE_RADIUS {
         return smooth_literal(crop, n, Some(1e-6), meter);
     }

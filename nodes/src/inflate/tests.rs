@@ -28,7 +28,12 @@ fn edt_brute(src: &Raster<bool>) -> Raster<f32> {
 #[test]
 fn edt_is_exact_on_random_masks() {
     let mut s = 1u32;
-    for (w, h, density) in [(37, 23, 0.02), (300, 5, 0.01), (5, 290, 0.05), (64, 64, 0.001)] {
+    for (w, h, density) in [
+        (37, 23, 0.02),
+        (300, 5, 0.01),
+        (5, 290, 0.05),
+        (64, 64, 0.001),
+    ] {
         let src = Raster::from_fn(w, h, |_, _| {
             s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             f64::from(s >> 8) / f64::from(1u32 << 24) < density
@@ -43,7 +48,12 @@ fn edt_is_exact_on_random_masks() {
             assert!((a - b).abs() < 1e-4, "{w}x{h}: {a} vs {b}");
         }
     }
-    assert!(edt(&Raster::filled(4, 3, false)).data().iter().all(|&d| d == 0.0));
+    assert!(
+        edt(&Raster::filled(4, 3, false))
+            .data()
+            .iter()
+            .all(|&d| d == 0.0)
+    );
 }
 
 #[test]
@@ -100,7 +110,10 @@ fn a_disk_inflates_rotationally_symmetric_and_peaks_at_the_centre() {
             .enumerate()
             .fold((0, f32::MIN), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
         let (mx, my) = ((imax % n) as f64 + 0.5, (imax / n) as f64 + 0.5);
-        assert!((mx - c).hypot(my - c) <= 1.0, "{method:?}: peak at ({mx}, {my})");
+        assert!(
+            (mx - c).hypot(my - c) <= 1.0,
+            "{method:?}: peak at ({mx}, {my})"
+        );
         // Symmetry: each pixel against the same point rotated, bilinearly sampled.
         let mut worst = 0f64;
         for angle in [17.0f64, 30.0, 45.0, 90.0, 133.0] {
@@ -117,7 +130,10 @@ fn a_disk_inflates_rotationally_symmetric_and_peaks_at_the_centre() {
                 }
             }
         }
-        assert!(worst < 0.01, "{method:?}: deviation from rotational symmetry {worst}");
+        assert!(
+            worst < 0.01,
+            "{method:?}: deviation from rotational symmetry {worst}"
+        );
     }
 }
 
@@ -200,14 +216,22 @@ fn peer_like_scene(w: usize, h: usize) -> Labels {
             let d = 0.5 / (v - 0.42).max(1e-6);
             let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
             let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
-            if iz >= 15 { 2 } else { (3 + iz * 24 + ix + 12) as u32 }
+            if iz >= 15 {
+                2
+            } else {
+                (3 + iz * 24 + ix + 12) as u32
+            }
         };
         if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
             l = 400;
         }
-        for (i, (sx, sy, r)) in [(-0.40, 0.63, 0.19), (-0.12, 0.74, 0.13), (0.12, 0.46, 0.085)]
-            .iter()
-            .enumerate()
+        for (i, (sx, sy, r)) in [
+            (-0.40, 0.63, 0.19),
+            (-0.12, 0.74, 0.13),
+            (0.12, 0.46, 0.085),
+        ]
+        .iter()
+        .enumerate()
         {
             if (u - xc - sx).hypot(v - sy) < *r {
                 l = 401 + i as u32;
@@ -236,7 +260,10 @@ fn fast_matches_the_literal_iteration() {
             }
             let mean = sum / fast.len() as f64;
             eprintln!("{name} n={n}: max {worst:.4} mean {mean:.5}");
-            assert!(worst <= 0.025 && mean <= 0.003, "{name} n={n}: max {worst}, mean {mean}");
+            assert!(
+                worst <= 0.025 && mean <= 0.003,
+                "{name} n={n}: max {worst}, mean {mean}"
+            );
         }
     }
 }
@@ -252,7 +279,11 @@ fn tiny_thin_and_border_segments_give_finite_documented_results() {
     }));
     for method in [Method::Fast, Method::Literal] {
         let z = ctx_run(|ctx| z_rough(&labels, 0.05, method, ctx)).unwrap();
-        assert!(z.data().iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+        assert!(
+            z.data()
+                .iter()
+                .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
+        );
         let at = |x, y| *z.at(x, y);
         assert_eq!(at(10, 10), 0.0, "a one-pixel segment collapses to 0");
         // A strip two pixels wide keeps a shape: highest in the middle of its length.
@@ -276,7 +307,11 @@ fn tiny_thin_and_border_segments_give_finite_documented_results() {
     assert_eq!(*z.at(10, 10), 1.0);
     // An empty image.
     let empty = Labels::from_raster(Raster::filled(0, 0, 0u32));
-    assert!(ctx_run(|ctx| z_rough(&empty, 0.01, Method::Fast, ctx)).unwrap().is_empty());
+    assert!(
+        ctx_run(|ctx| z_rough(&empty, 0.01, Method::Fast, ctx))
+            .unwrap()
+            .is_empty()
+    );
 }
 
 #[test]
@@ -290,7 +325,12 @@ fn results_do_not_depend_on_the_thread_count() {
             .install(|| ctx_run(|ctx| z_rough(&labels, 0.05, Method::Fast, ctx)).unwrap())
     };
     let (a, b) = (run(1), run(3));
-    assert!(a.data().iter().zip(b.data()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(
+        a.data()
+            .iter()
+            .zip(b.data())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
 }
 
 #[test]
