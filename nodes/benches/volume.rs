@@ -25,14 +25,22 @@ fn peer_labels(w: usize, h: usize) -> Labels {
             let d = 0.5 / (v - 0.42).max(1e-6);
             let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
             let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
-            if iz >= 15 { 2 } else { (3 + iz * 24 + ix + 12) as u32 }
+            if iz >= 15 {
+                2
+            } else {
+                (3 + iz * 24 + ix + 12) as u32
+            }
         };
         if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
             l = 400;
         }
-        for (i, (sx, sy, r)) in [(-0.40, 0.63, 0.19), (-0.12, 0.74, 0.13), (0.12, 0.46, 0.085)]
-            .iter()
-            .enumerate()
+        for (i, (sx, sy, r)) in [
+            (-0.40, 0.63, 0.19),
+            (-0.12, 0.74, 0.13),
+            (0.12, 0.46, 0.085),
+        ]
+        .iter()
+        .enumerate()
         {
             if (u - xc - sx).hypot(v - sy) < *r {
                 l = 401 + i as u32;
@@ -95,7 +103,9 @@ fn bench_detail(c: &mut Criterion) {
     g.sample_size(10);
     for &(name, w, h) in SIZES {
         let gray = noise_gray(w, h);
-        g.bench_function(format!("prewitt/{name}"), |b| b.iter(|| prewitt_magnitude(&gray)));
+        g.bench_function(format!("prewitt/{name}"), |b| {
+            b.iter(|| prewitt_magnitude(&gray))
+        });
     }
     g.finish();
 }

@@ -77,10 +77,11 @@ fn solve<const N: usize>(mut m: [[f64; N]; N], mut rhs: [f64; N]) -> Option<[f64
         }
         m.swap(c, p);
         rhs.swap(c, p);
+        let pivot = m[c];
         for r in c + 1..N {
-            let k = m[r][c] / m[c][c];
-            for j in c..N {
-                m[r][j] -= k * m[c][j];
+            let k = m[r][c] / pivot[c];
+            for (a, b) in m[r][c..].iter_mut().zip(&pivot[c..]) {
+                *a -= k * b;
             }
             rhs[r] -= k * rhs[c];
         }
@@ -419,7 +420,8 @@ mod tests {
 
     #[test]
     fn estimates_the_light_of_a_rendered_sphere_within_two_degrees() {
-        let cases: [([f64; 3], f64, f64, (f64, f64, f64)); 4] = [
+        type Case = ([f64; 3], f64, f64, (f64, f64, f64));
+        let cases: [Case; 4] = [
             ([0.0, 0.0, 1.0], 0.0, 0.0, (80.0, 80.0, 60.0)),
             ([0.5, 0.3, 0.81], 0.05, 0.02, (80.0, 80.0, 60.0)),
             ([-0.6, -0.4, 0.7], 0.1, 0.04, (90.0, 70.0, 45.0)),

@@ -474,15 +474,15 @@ impl Node for Primitives {
                     ),
                 ));
             }
-            if let (Some(a), Some(b)) = (a, b) {
-                if (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9 {
-                    return Err(param_error(
-                        "cylinder_axis_b",
-                        format!(
-                            "for \"{seg}\" equals cylinder_axis_a: the two axis points must differ"
-                        ),
-                    ));
-                }
+            if let (Some(a), Some(b)) = (a, b)
+                && (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9
+            {
+                return Err(param_error(
+                    "cylinder_axis_b",
+                    format!(
+                        "for \"{seg}\" equals cylinder_axis_a: the two axis points must differ"
+                    ),
+                ));
             }
             let conflict = match (shape, centre.is_some(), a.is_some()) {
                 (Some("cylinder"), true, _) => Some(("sphere_centre", "cylinder")),

@@ -73,8 +73,8 @@ fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
     };
     let mut k = 0usize;
     let mut count = 0usize;
-    for q in 0..g.len() {
-        if g[q] == u32::MAX {
+    for (q, &gq) in g.iter().enumerate() {
+        if gq == u32::MAX {
             continue;
         }
         if count == 0 {

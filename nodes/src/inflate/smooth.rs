@@ -315,7 +315,7 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
     // Fine index i sits at coarse coordinate (i + 0.5)/2 − 0.5.
     let taps = |i: usize, n: usize| -> [(usize, f32); 2] {
         let c = i / 2;
-        if i % 2 == 0 {
+        if i.is_multiple_of(2) {
             [(c.saturating_sub(1), 0.25), (c.min(n - 1), 0.75)]
         } else {
             [(c.min(n - 1), 0.75), ((c + 1).min(n - 1), 0.25)]
