@@ -9,11 +9,12 @@
 //!
 //! The percentile is exact, with numpy's default ("linear") definition:
 //! position `p/100·(n−1)` in the sorted values, interpolated between its two
-//! neighbours. It is found without sorting: one pass finds each segment's
-//! value range, a second builds a per-segment histogram over that range (on
-//! the order-preserving integer image of the `f32` bits), and a third gathers
-//! only the pixels of the one or two bins that hold the wanted ranks, where a
-//! selection finishes the job. All passes are parallel with integer
+//! neighbours. It is found without sorting: one pass builds a histogram per
+//! segment over `⌊v·bins⌋` (clamped — a monotone map of the value, so it
+//! says which bin holds each rank whatever the distribution), a second
+//! gathers only the exact values of the one or two bins that hold the two
+//! wanted ranks, and a selection (`select_nth_unstable`) there finishes the
+//! job. Both passes are parallel with integer
 //! reductions, so the result does not depend on the thread count.
 
 use std::sync::Arc;
@@ -33,8 +34,8 @@ pub const MIN_ALBEDO: f64 = 1e-3;
 /// Pixels per parallel work item (fixed, so chunking never depends on threads).
 const CHUNK: usize = 1 << 16;
 
-/// Histogram counters shared out among all segments (≈ 2 MB of `u32`).
-const HIST_BUDGET: usize = 1 << 19;
+/// Histogram counters shared out among all segments (256 KB of `u32`, cache-resident).
+const HIST_BUDGET: usize = 1 << 16;
 
 /// The order-preserving `u32` image of a finite `f32` (−0.0 folded to 0.0).
 #[inline(always)]
@@ -57,17 +58,11 @@ fn unkey(k: u32) -> f32 {
     })
 }
 
-/// One segment's range and histogram layout.
-#[derive(Clone, Copy, Debug)]
-struct Range {
-    count: u32,
-    min: u32,
-    max: u32,
-}
-
 /// Where the wanted ranks of one segment fall.
 #[derive(Clone, Copy, Debug, Default)]
 struct Want {
+    /// Pixels in the segment.
+    count: u32,
     /// Ranks (0-based, ascending) of the two values to interpolate.
     k0: u32,
     k1: u32,
@@ -77,6 +72,14 @@ struct Want {
     below: u32,
     /// Values in bins `bin0..=bin1`.
     gathered: u32,
+}
+
+/// The histogram bin of a gray value: `⌊v·bins⌋` clamped to the bins — a
+/// monotone map, so the ranks of the sorted values fall in known bins.
+#[inline(always)]
+fn bin(v: f32, bins: usize) -> usize {
+    let v = if v.is_finite() { v } else { 0.0 };
+    ((v * bins as f32) as i64).clamp(0, bins as i64 - 1) as usize
 }
 
 /// The exact `percentile` (0–100, numpy's linear definition) of the gray
@@ -90,58 +93,31 @@ pub fn segment_percentiles(
     let dense = segments::dense(labels);
     let g = gray.data();
     let n_idx = dense.count;
+    let bins = (HIST_BUDGET / n_idx).clamp(64, 4096);
 
-    // Pass 1: count, min and max key per segment.
-    let ranges = g
-        .par_chunks(CHUNK)
-        .zip(dense.pixels.par_chunks(CHUNK))
-        .fold(
-            || vec![(0u32, u32::MAX, 0u32); n_idx],
-            |mut acc, (gc, lc)| {
-                for (&v, &l) in gc.iter().zip(lc) {
-                    let e = &mut acc[dense.index(l)];
-                    let k = key(v);
-                    e.0 += 1;
-                    e.1 = e.1.min(k);
-                    e.2 = e.2.max(k);
-                }
-                acc
-            },
-        )
-        .reduce_with(|mut a, b| {
-            for (x, y) in a.iter_mut().zip(b) {
-                *x = (x.0 + y.0, x.1.min(y.1), x.2.max(y.2));
-            }
-            a
-        })
-        .unwrap_or_else(|| vec![(0, u32::MAX, 0); n_idx]);
-    let ranges: Vec<Range> = ranges
-        .into_iter()
-        .map(|(count, min, max)| Range { count, min, max })
-        .collect();
-
-    // Pass 2: a histogram of `bins` bins over each segment's key range.
-    let bins_log2 = (HIST_BUDGET / n_idx).clamp(16, 4096).ilog2();
-    let bins = 1usize << bins_log2;
-    let shifts: Vec<u32> = ranges
-        .iter()
-        .map(|r| {
-            let span = r.max.saturating_sub(r.min);
-            (32 - span.leading_zeros()).saturating_sub(bins_log2)
-        })
-        .collect();
-    let bin_of = |idx: usize, k: u32| ((k - ranges[idx].min) >> shifts[idx]) as usize;
+    // Pass 1: a histogram per segment. Runs of pixels in the same slot are
+    // counted in a register (smooth images have long runs).
     let hist = g
         .par_chunks(CHUNK)
         .zip(dense.pixels.par_chunks(CHUNK))
+        .with_min_len(4)
         .fold(
             || vec![0u32; n_idx * bins],
             |mut h, (gc, lc)| {
+                let (mut last, mut run) = (usize::MAX, 0u32);
                 for (&v, &l) in gc.iter().zip(lc) {
-                    let i = dense.index(l);
-                    if i != 0 {
-                        h[i * bins + bin_of(i, key(v))] += 1;
+                    let slot = dense.index(l) * bins + bin(v, bins);
+                    if slot == last {
+                        run += 1;
+                    } else {
+                        if last != usize::MAX {
+                            h[last] += run;
+                        }
+                        (last, run) = (slot, 1);
                     }
+                }
+                if last != usize::MAX {
+                    h[last] += run;
                 }
                 h
             },
@@ -156,14 +132,14 @@ pub fn segment_percentiles(
     let p = percentile.clamp(0.0, 100.0) / 100.0;
     let wants: Vec<Option<Want>> = (0..n_idx)
         .map(|i| {
-            let r = ranges[i];
-            if i == 0 || r.count == 0 {
+            let h = &hist[i * bins..(i + 1) * bins];
+            let count: u32 = h.iter().sum();
+            if i == 0 || count == 0 {
                 return None;
             }
-            let pos = p * f64::from(r.count - 1);
-            let k0 = (pos.floor() as u32).min(r.count - 1);
-            let k1 = (k0 + 1).min(r.count - 1);
-            let h = &hist[i * bins..(i + 1) * bins];
+            let pos = p * f64::from(count - 1);
+            let k0 = (pos.floor() as u32).min(count - 1);
+            let k1 = (k0 + 1).min(count - 1);
             let (mut below, mut acc) = (0u32, 0u32);
             let (mut bin0, mut bin1) = (None, None);
             for (b, &c) in h.iter().enumerate() {
@@ -180,6 +156,7 @@ pub fn segment_percentiles(
             let (bin0, bin1) = (bin0?, bin1?);
             let gathered = h[bin0 as usize..=bin1 as usize].iter().sum();
             Some(Want {
+                count,
                 k0,
                 k1,
                 bin0,
@@ -190,11 +167,15 @@ pub fn segment_percentiles(
         })
         .collect();
 
-    // Pass 3: gather the keys of the wanted bins, grouped by segment.
+    // Pass 2: gather the values of the wanted bins, grouped by segment.
     let mut offsets = vec![0usize; n_idx + 1];
     for i in 0..n_idx {
         offsets[i + 1] = offsets[i] + wants[i].map_or(0, |w| w.gathered as usize);
     }
+    let (lo, hi): (Vec<u32>, Vec<u32>) = wants
+        .iter()
+        .map(|w| w.map_or((u32::MAX, 0), |w| (w.bin0, w.bin1)))
+        .unzip();
     let per_chunk: Vec<Vec<(u32, u32)>> = g
         .par_chunks(CHUNK)
         .zip(dense.pixels.par_chunks(CHUNK))
@@ -202,12 +183,9 @@ pub fn segment_percentiles(
             let mut out = Vec::new();
             for (&v, &l) in gc.iter().zip(lc) {
                 let i = dense.index(l);
-                if let Some(w) = &wants[i] {
-                    let k = key(v);
-                    let b = bin_of(i, k) as u32;
-                    if b >= w.bin0 && b <= w.bin1 {
-                        out.push((i as u32, k));
-                    }
+                let b = bin(v, bins) as u32;
+                if b >= lo[i] && b <= hi[i] {
+                    out.push((i as u32, key(v)));
                 }
             }
             out
@@ -220,11 +198,8 @@ pub fn segment_percentiles(
         fill[i as usize] += 1;
     }
 
-    labels
-        .segments
-        .iter()
-        .enumerate()
-        .map(|(s, _)| {
+    (0..labels.segments.len())
+        .map(|s| {
             let i = Dense::of_segment(s);
             let w = wants[i]?;
             let slice = &mut gathered[offsets[i]..offsets[i + 1]];
@@ -238,7 +213,7 @@ pub fn segment_percentiles(
                 rest.iter().copied().min().unwrap_or(v0)
             };
             let (a, b) = (f64::from(unkey(v0)), f64::from(unkey(v1)));
-            let t = p * f64::from(ranges[i].count - 1) - f64::from(w.k0);
+            let t = p * f64::from(w.count - 1) - f64::from(w.k0);
             Some(a + (b - a) * t)
         })
         .collect()

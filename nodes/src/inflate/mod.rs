@@ -141,19 +141,28 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
 fn crop_of(labels: &Labels, dist: &Raster<f32>, s: usize, b: [usize; 4]) -> (Crop, f32) {
     let label = labels.segments[s].label;
     let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
-    let mut inside = Vec::with_capacity(cw * ch);
-    let mut z = Vec::with_capacity(cw * ch);
-    let mut radius = 0f32;
-    for y in b[1]..b[3] {
-        let (lr, dr) = (&labels.raster.row(y)[b[0]..b[2]], &dist.row(y)[b[0]..b[2]]);
-        for (&l, &d) in lr.iter().zip(dr) {
-            inside.push(l == label);
-            // The crack lies half a pixel beyond the nearest outline pixel centre.
-            let v = if l == label { d + 0.5 } else { 0.0 };
-            radius = radius.max(v);
-            z.push(v);
-        }
-    }
+    let mut inside = vec![false; cw * ch];
+    let mut z = vec![0f32; cw * ch];
+    let radius = inside
+        .par_chunks_mut(cw)
+        .zip(z.par_chunks_mut(cw))
+        .enumerate()
+        .with_min_len(64)
+        .map(|(r, (irow, zrow))| {
+            let y = b[1] + r;
+            let (lr, dr) = (&labels.raster.row(y)[b[0]..b[2]], &dist.row(y)[b[0]..b[2]]);
+            let mut radius = 0f32;
+            for (((i, z), &l), &d) in irow.iter_mut().zip(zrow.iter_mut()).zip(lr).zip(dr) {
+                if l == label {
+                    // The crack lies half a pixel beyond the nearest outline pixel centre.
+                    *i = true;
+                    *z = d + 0.5;
+                    radius = radius.max(*z);
+                }
+            }
+            radius
+        })
+        .reduce(|| 0.0, f32::max);
     (Crop::new(cw, ch, &inside, z), radius)
 }
 

@@ -68,60 +68,16 @@ pub const OUTSIDE: u8 = 255;
 impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
-        let at = |x: isize, y: isize| {
-            x >= 0
-                && y >= 0
-                && (x as usize) < w
-                && (y as usize) < h
-                && inside[y as usize * w + x as usize]
-        };
-        let mut outside = vec![OUTSIDE; w * h];
+        let rows: Vec<(Vec<u8>, Vec<(u32, [u32; 8])>)> = (0..h)
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|y| crop_row(w, h, inside, y))
+            .collect();
+        let mut outside = Vec::with_capacity(w * h);
         let mut boundary = Vec::new();
-        for y in 0..h {
-            for x in 0..w {
-                if !inside[y * w + x] {
-                    continue;
-                }
-                let interior = x > 0
-                    && y > 0
-                    && x + 1 < w
-                    && y + 1 < h
-                    && [y - 1, y, y + 1]
-                        .iter()
-                        .all(|&yy| inside[yy * w + x - 1..yy * w + x + 2].iter().all(|&b| b));
-                if interior {
-                    outside[y * w + x] = 0;
-                    continue;
-                }
-                let (xi, yi) = (x as isize, y as isize);
-                let mut c = 0u8;
-                let mut mirrors = [u32::MAX; 8];
-                for dy in -1..=1isize {
-                    for dx in -1..=1isize {
-                        if at(xi + dx, yi + dy) {
-                            continue;
-                        }
-                        // Reflect across the crack that separates p from q:
-                        // a diagonal q mirrors onto the axis neighbour that is
-                        // inside when the other one is outside; otherwise onto p.
-                        let (mx, my) = if dx != 0 && dy != 0 {
-                            match (at(xi + dx, yi), at(xi, yi + dy)) {
-                                (false, true) => (xi, yi + dy),
-                                (true, false) => (xi + dx, yi),
-                                _ => (xi, yi),
-                            }
-                        } else {
-                            (xi, yi)
-                        };
-                        mirrors[c as usize] = (my as usize * w + mx as usize) as u32;
-                        c += 1;
-                    }
-                }
-                outside[y * w + x] = c;
-                if c > 0 {
-                    boundary.push(((y * w + x) as u32, mirrors));
-                }
-            }
+        for (o, b) in rows {
+            outside.extend_from_slice(&o);
+            boundary.extend_from_slice(&b);
         }
         let z = z
             .into_iter()
@@ -156,6 +112,62 @@ impl Crop {
     }
 }
 
+/// Row `y` of a crop's outside counts, and its boundary pixels with their mirrors.
+fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> (Vec<u8>, Vec<(u32, [u32; 8])>) {
+    let at = |x: isize, y: isize| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < w
+            && (y as usize) < h
+            && inside[y as usize * w + x as usize]
+    };
+    let mut outside = vec![OUTSIDE; w];
+    let mut boundary = Vec::new();
+    for x in 0..w {
+        if !inside[y * w + x] {
+            continue;
+        }
+        let interior = x > 0
+            && y > 0
+            && x + 1 < w
+            && y + 1 < h
+            && [y - 1, y, y + 1]
+                .iter()
+                .all(|&yy| inside[yy * w + x - 1..yy * w + x + 2].iter().all(|&b| b));
+        if interior {
+            outside[x] = 0;
+            continue;
+        }
+        let (xi, yi) = (x as isize, y as isize);
+        let mut c = 0u8;
+        let mut mirrors = [u32::MAX; 8];
+        for dy in -1..=1isize {
+            for dx in -1..=1isize {
+                if at(xi + dx, yi + dy) {
+                    continue;
+                }
+                // Reflect across the crack that separates p from q: a
+                // diagonal q mirrors onto the axis neighbour that is inside
+                // when the other one is outside; otherwise onto p.
+                let (mx, my) = if dx != 0 && dy != 0 {
+                    match (at(xi + dx, yi), at(xi, yi + dy)) {
+                        (false, true) => (xi, yi + dy),
+                        (true, false) => (xi + dx, yi),
+                        _ => (xi, yi),
+                    }
+                } else {
+                    (xi, yi)
+                };
+                mirrors[c as usize] = (my as usize * w + mx as usize) as u32;
+                c += 1;
+            }
+        }
+        outside[x] = c;
+        boundary.push(((y * w + x) as u32, mirrors));
+    }
+    (outside, boundary)
+}
+
 fn pass_row(
     src: &[f32],
     outside: &[u8],
@@ -178,8 +190,9 @@ fn pass_row(
     vs[0] = 0.0;
     vs[w + 1] = 0.0;
     let o = &outside[y * w..(y + 1) * w];
-    for (((d, win), &o), _) in out.iter_mut().zip(vs.windows(3)).zip(o).zip(r1) {
-        let mean = (win[0] + win[1] + win[2]) * (1.0 / 9.0);
+    let (left, mid, right) = (&vs[..w], &vs[1..w + 1], &vs[2..w + 2]);
+    for ((((d, &l), &m), &r), &o) in out.iter_mut().zip(left).zip(mid).zip(right).zip(o) {
+        let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
 }
@@ -284,27 +297,30 @@ fn restrict(crop: &Crop) -> Crop {
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
     let mut inside = vec![false; cw * ch];
     let mut z = vec![0f32; cw * ch];
-    for cy in 0..ch {
-        for cx in 0..cw {
-            let (mut n_in, mut n_all, mut sum) = (0u32, 0u32, 0f32);
-            for y in 2 * cy..(2 * cy + 2).min(h) {
-                for x in 2 * cx..(2 * cx + 2).min(w) {
-                    n_all += 1;
-                    if crop.outside[y * w + x] != OUTSIDE {
-                        n_in += 1;
-                        sum += crop.z[y * w + x];
+    inside
+        .par_chunks_mut(cw)
+        .zip(z.par_chunks_mut(cw))
+        .enumerate()
+        .with_min_len(32)
+        .for_each(|(cy, (irow, zrow))| {
+            for cx in 0..cw {
+                let (mut n_in, mut sum) = (0u32, 0f32);
+                for y in 2 * cy..(2 * cy + 2).min(h) {
+                    for x in 2 * cx..(2 * cx + 2).min(w) {
+                        if crop.outside[y * w + x] != OUTSIDE {
+                            n_in += 1;
+                            sum += crop.z[y * w + x];
+                        }
                     }
                 }
+                // Blocks cut by the crop edge count their missing pixels as outside.
+                let tie_in = (cx + cy) % 2 == 0;
+                if n_in > 2 || (n_in == 2 && tie_in) {
+                    irow[cx] = true;
+                    zrow[cx] = sum / n_in as f32;
+                }
             }
-            // Blocks cut by the crop edge count missing pixels as outside.
-            let n_all = n_all.max(4);
-            let tie_in = (cx + cy) % 2 == 0;
-            if 2 * n_in > n_all || (2 * n_in == n_all && tie_in) {
-                inside[cy * cw + cx] = true;
-                z[cy * cw + cx] = sum / n_in as f32;
-            }
-        }
-    }
+        });
     Crop::new(cw, ch, &inside, z)
 }
 
@@ -321,27 +337,33 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
             [(c.min(n - 1), 0.75), ((c + 1).min(n - 1), 0.25)]
         }
     };
-    for y in 0..h {
-        let ty = taps(y, ch);
-        for x in 0..w {
-            let i = y * w + x;
-            if fine.outside[i] == OUTSIDE {
-                continue;
-            }
-            let tx = taps(x, cw);
-            let (mut acc, mut wsum) = (0f32, 0f32);
-            for &(cy, wy) in &ty {
-                for &(cx, wx) in &tx {
-                    let j = cy * cw + cx;
-                    if coarse.outside[j] != OUTSIDE {
-                        acc += wy * wx * coarse.z[j];
-                        wsum += wy * wx;
+    let (cz, co) = (&coarse.z, &coarse.outside);
+    fine.z
+        .par_chunks_mut(w)
+        .zip(fine.outside.par_chunks(w))
+        .enumerate()
+        .with_min_len(32)
+        .for_each(|(y, (zrow, orow))| {
+            let ty = taps(y, ch);
+            for (x, (z, &o)) in zrow.iter_mut().zip(orow).enumerate() {
+                if o == OUTSIDE {
+                    continue;
+                }
+                let tx = taps(x, cw);
+                let (mut acc, mut wsum) = (0f32, 0f32);
+                for &(cy, wy) in &ty {
+                    for &(cx, wx) in &tx {
+                        let j = cy * cw + cx;
+                        if co[j] != OUTSIDE {
+                            acc += wy * wx * cz[j];
+                            wsum += wy * wx;
+                        }
                     }
                 }
+                *z = if wsum > 0.0 { acc / wsum } else { 0.0 };
             }
-            fine.z[i] = if wsum > 0.0 { acc / wsum } else { 0.0 };
-        }
-    }
+        });
+    let _ = h;
 }
 
 /// Expected pixel-passes of [`smooth_fast`] on a crop, for progress.
