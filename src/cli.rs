@@ -186,8 +186,9 @@ pub fn apply_sets(g: &mut Graph, sets: &[String]) -> Result<(), CliError> {
                 known.join(", ")
             ))
         })?;
-        let def = inst
-            .def()
+        let def = g
+            .registry
+            .find(&inst.kind)
             .ok_or_else(|| CliError::usage(graph::unknown_kind(&inst.kind)))?;
         let spec = def
             .params()
@@ -319,7 +320,7 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
             args.scale
         )));
     }
-    if !(args.max_megapixels > 0.0) {
+    if args.max_megapixels.is_nan() || args.max_megapixels <= 0.0 {
         return Err(CliError::usage("--max-megapixels must be positive"));
     }
     if g.outputs.is_empty() {

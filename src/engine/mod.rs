@@ -120,7 +120,7 @@ pub struct Evaluation {
 impl Evaluation {
     /// The value on output port `port`, if its node succeeded.
     pub fn value(&self, graph: &Graph, port: &PortRef) -> Option<&Value> {
-        let def = graph.nodes.get(&port.node)?.def()?;
+        let def = graph.def(&port.node)?;
         let i = def.outputs().iter().position(|p| p.name == port.port)?;
         self.outputs.get(&port.node)?.values.get(i)
     }
@@ -373,8 +373,8 @@ impl Engine {
         let mut prepared: Vec<Prepared<'_>> = Vec::with_capacity(order.len());
         for &id in &order {
             let inst = &graph.nodes[id];
-            let def = inst
-                .def()
+            let def = graph
+                .def(id)
                 .ok_or_else(|| GraphError::new(Some(id), crate::graph::unknown_kind(&inst.kind)))?;
             let params: Vec<ParamValue> = def
                 .params()
@@ -396,8 +396,8 @@ impl Engine {
                     };
                     graph.link_into(&to).and_then(|l| {
                         let up = position.get(l.from.node.as_str())?;
-                        let out = graph.nodes[&l.from.node]
-                            .def()?
+                        let out = graph
+                            .def(&l.from.node)?
                             .outputs()
                             .iter()
                             .position(|o| o.name == l.from.port)?;

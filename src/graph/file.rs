@@ -19,7 +19,8 @@ use serde::Deserialize;
 
 use super::params::{from_ron, string_text, to_text};
 use super::{
-    Graph, GraphError, Link, NodeInstance, PortRef, split_target, unknown_kind, unknown_param,
+    Graph, GraphError, Link, NodeInstance, PortRef, Registry, split_target, unknown_kind,
+    unknown_param,
 };
 
 /// The current graph file version.
@@ -94,8 +95,19 @@ impl Locator<'_> {
     }
 }
 
-/// Parses graph text; `file` names it in errors, `base_dir` resolves relative paths.
+/// Parses graph text with the standard registry; `file` names it in
+/// errors, `base_dir` resolves relative paths.
 pub fn from_str(text: &str, file: Option<&Path>, base_dir: &Path) -> Result<Graph, GraphError> {
+    from_str_with(text, file, base_dir, Registry::standard())
+}
+
+/// Parses graph text whose kinds come from `registry`.
+pub fn from_str_with(
+    text: &str,
+    file: Option<&Path>,
+    base_dir: &Path,
+    registry: Registry,
+) -> Result<Graph, GraphError> {
     let loc = Locator { text };
     let with_pos = |mut e: GraphError, offset: Option<usize>| {
         e.file = file.map(Path::to_path_buf);
@@ -124,11 +136,14 @@ pub fn from_str(text: &str, file: Option<&Path>, base_dir: &Path) -> Result<Grap
         description: dto.description,
         inputs: dto.inputs,
         base_dir: base_dir.to_path_buf(),
+        registry,
         ..Graph::default()
     };
     for (id, n) in dto.nodes {
         let at = loc.node(&id);
-        let def = rilievo_nodes::find(&n.kind)
+        let def = graph
+            .registry
+            .find(&n.kind)
             .ok_or_else(|| with_pos(GraphError::new(Some(&id), unknown_kind(&n.kind)), at))?;
         let mut inst = NodeInstance::new(&n.kind);
         inst.at = [n.at.0, n.at.1];
@@ -192,11 +207,9 @@ pub fn from_str(text: &str, file: Option<&Path>, base_dir: &Path) -> Result<Grap
                 )
             };
             let (node, param) = split_target(&target).map_err(|e| err(e.message))?;
-            let inst = graph
-                .nodes
-                .get(node)
+            let def = graph
+                .def(node)
                 .ok_or_else(|| err(format!("`{target}` names no node `{node}`")))?;
-            let def = inst.def().expect("kinds were checked above");
             let spec = def
                 .params()
                 .iter()

@@ -10,6 +10,7 @@
 
 pub mod file;
 pub mod params;
+mod registry;
 mod validate;
 
 use std::collections::BTreeMap;
@@ -17,6 +18,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use rilievo_nodes::{Node, ParamValue};
+
+pub use registry::Registry;
 
 pub use validate::topo_order;
 
@@ -75,11 +78,6 @@ impl NodeInstance {
             at: [0.0, 0.0],
         }
     }
-
-    /// The node's definition in the registry.
-    pub fn def(&self) -> Option<&'static dyn Node> {
-        rilievo_nodes::find(&self.kind)
-    }
 }
 
 /// A graph of node instances.
@@ -99,6 +97,9 @@ pub struct Graph {
     pub variants: BTreeMap<String, BTreeMap<String, ParamValue>>,
     /// The folder relative paths are resolved against (the graph file's folder).
     pub base_dir: PathBuf,
+    /// The node kinds this graph may use (the standard registry unless a test
+    /// or an embedding application adds its own).
+    pub registry: Registry,
 }
 
 /// A problem with a graph, naming where it is.
@@ -174,9 +175,10 @@ impl Graph {
         let inst = self.nodes.get_mut(node).ok_or_else(|| {
             GraphError::new(None, format!("there is no node `{node}` in the graph"))
         })?;
-        let def = inst
-            .def()
-            .ok_or_else(|| GraphError::new(Some(node), format!("unknown kind `{}`", inst.kind)))?;
+        let def = self
+            .registry
+            .find(&inst.kind)
+            .ok_or_else(|| GraphError::new(Some(node), unknown_kind(&inst.kind)))?;
         let spec = def
             .params()
             .iter()
@@ -193,7 +195,7 @@ impl Graph {
     pub fn param(&self, node: &str, param: &str) -> Option<ParamValue> {
         let inst = self.nodes.get(node)?;
         inst.params.get(param).cloned().or_else(|| {
-            inst.def()?
+            self.def(node)?
                 .params()
                 .iter()
                 .find(|p| p.name == param)
@@ -222,6 +224,11 @@ impl Graph {
             self.set_param(node, param, value)?;
         }
         Ok(())
+    }
+
+    /// The definition of node `id`'s kind.
+    pub fn def(&self, id: &str) -> Option<&'static dyn Node> {
+        self.registry.find(&self.nodes.get(id)?.kind)
     }
 
     /// The link feeding input `to`, if any.

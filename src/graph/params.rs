@@ -165,18 +165,21 @@ pub fn to_text(v: &ParamValue) -> String {
 /// parameter of `kind`. Text-like kinds also accept a bare word, so
 /// `--set vp.mode=manual` needs no shell quoting.
 pub fn from_cli_text(kind: &ParamKind, text: &str) -> Result<ParamValue, String> {
+    let text_like = matches!(
+        kind,
+        ParamKind::Choice { .. } | ParamKind::Text { .. } | ParamKind::Path
+    );
     match ron::from_str::<ron::Value>(text) {
-        Ok(v) => from_ron(kind, &v),
-        Err(_)
-            if matches!(
-                kind,
-                ParamKind::Choice { .. } | ParamKind::Text { .. } | ParamKind::Path
-            ) =>
-        {
+        Ok(v @ ron::Value::String(_)) => from_ron(kind, &v),
+        _ if text_like => {
             let v = ParamValue::Text(text.to_string());
             kind.check(&v)?;
             Ok(v)
         }
+        Ok(ron::Value::Unit) if text.trim() != "()" => {
+            Err(format!("expects {}, got `{text}`", kind.accepted()))
+        }
+        Ok(v) => from_ron(kind, &v),
         Err(e) => Err(format!(
             "value `{text}` is not valid RON ({}); it expects {}",
             e.code,
@@ -218,7 +221,7 @@ mod tests {
         let v = parse(&m, r#"{"sky": "b"}"#).unwrap();
         assert_eq!(to_text(&v), r#"{ "sky": "b" }"#);
         let e = parse(&m, r#"{"sky": "c"}"#).unwrap_err();
-        assert!(e.contains("entry \"sky\""), "{e}");
+        assert!(e.contains("entry `sky`"), "{e}");
     }
 
     #[test]
@@ -242,7 +245,7 @@ mod tests {
             };
             let back = parse(&kind, &to_text(&v)).unwrap();
             let norm = |v: ParamValue| match v {
-                ParamValue::Float(f) if f == 0.0 => ParamValue::Float(0.0),
+                ParamValue::Float(0.0) => ParamValue::Float(0.0),
                 v => v,
             };
             assert_eq!(norm(back), norm(v));
@@ -260,6 +263,11 @@ mod tests {
         assert!(from_cli_text(&CHOICE, "z").unwrap_err().contains("one of"));
         assert!(
             from_cli_text(&FLOAT, "abc")
+                .unwrap_err()
+                .contains("expects a number")
+        );
+        assert!(
+            from_cli_text(&FLOAT, "(1,")
                 .unwrap_err()
                 .contains("not valid RON")
         );

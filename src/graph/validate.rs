@@ -21,8 +21,9 @@ impl Graph {
                     "node ids must be non-empty and contain no dot",
                 ));
             }
-            let def = inst
-                .def()
+            let def = self
+                .registry
+                .find(&inst.kind)
                 .ok_or_else(|| GraphError::new(Some(id), unknown_kind(&inst.kind)))?;
             for (name, value) in &inst.params {
                 let spec = def
@@ -58,8 +59,8 @@ impl Graph {
                 ));
             }
         }
-        for (id, inst) in &self.nodes {
-            let def = inst.def().expect("kinds were checked above");
+        for id in self.nodes.keys() {
+            let def = self.def(id).expect("kinds were checked above");
             for p in def.inputs() {
                 if !p.optional && !fed.contains_key(&(id.as_str(), p.name)) {
                     return Err(GraphError::new(
@@ -79,7 +80,7 @@ impl Graph {
                 ));
             }
             let ty = self.port_type(&port.node, &port.port, false)?;
-            let role = self.nodes[&port.node].def().map(|d| d.role());
+            let role = self.def(&port.node).map(|d| d.role());
             if ty != PortType::File || role != Some(Role::Export) {
                 return Err(GraphError::new(
                     Some(&port.node),
@@ -94,11 +95,9 @@ impl Graph {
             for (target, value) in sets {
                 let ctx = |m: String| GraphError::new(None, format!("variant `{variant}`: {m}"));
                 let (node, param) = split_target(target).map_err(|e| ctx(e.message))?;
-                let inst = self
-                    .nodes
-                    .get(node)
+                let def = self
+                    .def(node)
                     .ok_or_else(|| ctx(format!("`{target}` names no node `{node}`")))?;
-                let def = inst.def().expect("kinds were checked above");
                 let spec = def
                     .params()
                     .iter()
@@ -117,8 +116,9 @@ impl Graph {
         let inst = self.nodes.get(node).ok_or_else(|| {
             GraphError::new(None, format!("a link or output names no node `{node}`"))
         })?;
-        let def = inst
-            .def()
+        let def = self
+            .registry
+            .find(&inst.kind)
             .ok_or_else(|| GraphError::new(Some(node), unknown_kind(&inst.kind)))?;
         let ports = if input { def.inputs() } else { def.outputs() };
         ports

@@ -1,0 +1,480 @@
+//! The command line end to end, in temporary folders: the default graph
+//! writes a 16-bit height PNG and a watertight STL, and every kind of bad
+//! input gives one clear sentence, a non-zero exit and no output file.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::*;
+
+fn default_graph() -> String {
+    repo().join("graphs/default.ron").display().to_string()
+}
+
+fn assert_no_files(dir: &Path) {
+    let files = files_in(dir);
+    assert!(files.is_empty(), "left behind: {files:?}");
+}
+
+/// Runs and expects failure with `code`, a message containing every
+/// `needle`, and nothing written to `out`.
+fn fails(dir: &Path, args: &[&str], code: i32, needles: &[&str]) -> String {
+    let o = rilievo(dir, args);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` missing from: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn default_graph_writes_a_16_bit_height_map_and_a_watertight_stl() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("relief");
+    let report = tmp.path().join("report.json");
+    let o = rilievo(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--scale",
+            "0.2",
+            "--out",
+            out.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stderr}");
+    // Per-node timings.
+    for id in ["painting", "lightness", "detail", "stl", "height_png"] {
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with(id) && l.contains(" ms")),
+            "no timing for {id} in:\n{stdout}"
+        );
+    }
+    let png = std::fs::read(out.join("height.png")).unwrap();
+    let dec = png::Decoder::new(std::io::Cursor::new(&png))
+        .read_info()
+        .unwrap();
+    assert_eq!(dec.info().bit_depth, png::BitDepth::Sixteen);
+    assert_eq!(dec.info().color_type, png::ColorType::Grayscale);
+    assert_eq!((dec.info().width, dec.info().height), (422, 216));
+    let keys: Vec<&str> = dec
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .map(|t| t.keyword.as_str())
+        .collect();
+    assert!(keys.contains(&"rilievo:height_max"), "{keys:?}");
+    let stl = std::fs::read(out.join("relief.stl")).unwrap();
+    let (tris, lo, hi) = check_watertight_stl(&stl);
+    assert_eq!(tris, 2 * 421 * 215 + 6 * (421 + 215));
+    assert!((hi[0] - lo[0] - 450.0).abs() < 1e-3, "width {lo:?} {hi:?}");
+    assert!(lo[2].abs() < 1e-6 && hi[2] <= 5.0 + 8.0 + 1e-3);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["ok"], true);
+    assert_eq!(json["nodes"].as_array().unwrap().len(), 5);
+    assert_eq!(json["outputs"].as_array().unwrap().len(), 2);
+    // No temporary files are left next to the outputs.
+    let names: Vec<String> = files_in(&out)
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["height.png", "relief.stl"]);
+}
+
+#[test]
+fn variants_and_sets_change_the_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = default_graph();
+    let run = |extra: &[&str], dir: &str| {
+        let out = tmp.path().join(dir);
+        let out_s = out.to_str().unwrap().to_string();
+        let mut args = vec!["run", &graph, "--scale", "0.1", "-q", "--out", &out_s];
+        args.extend_from_slice(extra);
+        let o = rilievo(tmp.path(), &args);
+        assert!(o.status.success(), "{}", text(&o).1);
+        std::fs::read(out.join("relief.stl")).unwrap()
+    };
+    let base = run(&[], "a");
+    let deep = run(&["--variant", "deep"], "b");
+    let set = run(&["--set", "stl.depth_mm=15"], "c");
+    assert_ne!(base, deep);
+    assert_eq!(deep, set, "the variant is the same as setting its value");
+}
+
+#[test]
+fn quiet_prints_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = rilievo(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--scale",
+            "0.1",
+            "--quiet",
+            "--out",
+            "o",
+        ],
+    );
+    assert!(o.status.success());
+    assert!(o.stdout.is_empty() && o.stderr.is_empty());
+}
+
+#[test]
+fn truncated_png_is_a_clear_error_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let img = image::RgbImage::from_fn(64, 64, |x, y| image::Rgb([x as u8, y as u8, 0]));
+    let full = tmp.path().join("full.png");
+    img.save(&full).unwrap();
+    let bytes = std::fs::read(&full).unwrap();
+    std::fs::write(tmp.path().join("cut.png"), &bytes[..bytes.len() / 2]).unwrap();
+    let out = tmp.path().join("out");
+    fails(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--input",
+            "painting=cut.png",
+            "--out",
+            "out",
+        ],
+        1,
+        &[
+            "node `painting` (load_image)",
+            "cut.png",
+            "cannot be decoded",
+        ],
+    );
+    assert_no_files(&out);
+}
+
+#[test]
+fn image_over_the_pixel_limit_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    fails(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--max-megapixels",
+            "0.5",
+            "--out",
+            "out",
+        ],
+        1,
+        &[
+            "masolino_tabitha.jpeg",
+            "2112x1080",
+            "over the limit of 0.5 MP",
+        ],
+    );
+    assert_no_files(&tmp.path().join("out"));
+}
+
+#[test]
+fn missing_input_file_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    fails(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--input",
+            "painting=nope.jpg",
+            "--out",
+            "out",
+        ],
+        1,
+        &["nope.jpg", "no such file", "no output was written"],
+    );
+    assert_no_files(&tmp.path().join("out"));
+}
+
+#[test]
+fn a_failed_run_does_not_touch_earlier_good_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = rilievo(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--scale",
+            "0.1",
+            "-q",
+            "--out",
+            "out",
+        ],
+    );
+    assert!(o.status.success());
+    let before: Vec<Vec<u8>> = files_in(&tmp.path().join("out"))
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    fails(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--input",
+            "painting=gone.png",
+            "--out",
+            "out",
+        ],
+        1,
+        &["gone.png"],
+    );
+    let after: Vec<Vec<u8>> = files_in(&tmp.path().join("out"))
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    assert_eq!(before, after);
+}
+
+#[test]
+fn set_on_a_missing_node_or_param_is_a_usage_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    fails(
+        tmp.path(),
+        &["run", &default_graph(), "--set", "nonode.x=1"],
+        2,
+        &["--set `nonode.x=1`", "there is no node `nonode`", "detail"],
+    );
+    fails(
+        tmp.path(),
+        &["run", &default_graph(), "--set", "stl.depth=1"],
+        2,
+        &["has no parameter `depth`", "depth_mm"],
+    );
+    fails(
+        tmp.path(),
+        &["run", &default_graph(), "--set", "stl.depth_mm=-3"],
+        2,
+        &["parameter `depth_mm`", "[0, 1000] mm", "-3"],
+    );
+    fails(
+        tmp.path(),
+        &["run", &default_graph(), "--variant", "shallow"],
+        2,
+        &["no variant `shallow`", "deep"],
+    );
+    assert_no_files(&tmp.path().join("out"));
+}
+
+const GOOD: &str = r#"(
+    version: 1,
+    inputs: {
+        "painting": "img.png",
+    },
+    nodes: {
+        "detail": (
+            kind: "detail",
+            at: (0, 0),
+        ),
+        "lightness": (
+            kind: "lab_lightness",
+            at: (0, 0),
+        ),
+        "painting": (
+            kind: "load_image",
+            params: {
+                "path": "painting",
+            },
+            at: (0, 0),
+        ),
+        "save": (
+            kind: "save_height",
+            at: (0, 0),
+        ),
+    },
+    links: [
+        ("detail.z_detail", "save.height"),
+        ("lightness.l", "detail.gray"),
+        ("painting.image", "lightness.rgb"),
+    ],
+    outputs: {
+        "h.png": "save.file",
+    },
+)
+"#;
+
+fn bad_graph(dir: &Path, from: &str, to: &str) -> String {
+    let text = GOOD.replacen(from, to, 1);
+    assert_ne!(text, GOOD, "replacement `{from}` not found");
+    write(dir, "bad.ron", &text).display().to_string()
+}
+
+#[test]
+fn the_good_graph_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    image::RgbImage::from_fn(8, 6, |x, _| image::Rgb([x as u8 * 30, 0, 0]))
+        .save(tmp.path().join("img.png"))
+        .unwrap();
+    let g = write(tmp.path(), "good.ron", GOOD);
+    let o = rilievo(
+        tmp.path(),
+        &["run", g.to_str().unwrap(), "-q", "--out", "o"],
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(tmp.path().join("o/h.png").exists());
+    let o = rilievo(tmp.path(), &["validate", g.to_str().unwrap()]);
+    assert!(text(&o).0.contains("valid (4 nodes, 3 links, 1 outputs"));
+}
+
+#[test]
+fn unknown_node_kind_names_file_line_and_node() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(tmp.path(), "kind: \"detail\"", "kind: \"detial\"");
+    for cmd in ["run", "validate"] {
+        fails(
+            tmp.path(),
+            &[cmd, &g],
+            2,
+            &["bad.ron:7:9", "node `detail`", "unknown node kind `detial`"],
+        );
+    }
+    assert_no_files(&tmp.path().join("out"));
+}
+
+#[test]
+fn unknown_and_mistyped_parameters() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(
+        tmp.path(),
+        "kind: \"detail\",",
+        "kind: \"detail\",\n            params: { \"mod\": \"gradient\" },",
+    );
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &[
+            "bad.ron:9:23",
+            "node `detail`",
+            "no parameter `mod`",
+            "(parameters: mode)",
+        ],
+    );
+    let g = bad_graph(
+        tmp.path(),
+        "kind: \"detail\",",
+        "kind: \"detail\",\n            params: { \"mode\": 3 },",
+    );
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &[
+            "bad.ron:9:23",
+            "parameter `mode` expects one of \"brightness\", \"gradient\", got 3",
+        ],
+    );
+}
+
+#[test]
+fn incompatible_link_names_both_ports() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(
+        tmp.path(),
+        "(\"lightness.l\", \"detail.gray\")",
+        "(\"painting.image\", \"detail.gray\")",
+    );
+    fails(
+        tmp.path(),
+        &["run", &g],
+        2,
+        &["cannot link `painting.image` (Rgb) to `detail.gray` (Gray)"],
+    );
+}
+
+#[test]
+fn missing_required_input_and_unknown_port() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(
+        tmp.path(),
+        "        (\"lightness.l\", \"detail.gray\"),\n",
+        "",
+    );
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &[
+            "node `detail`",
+            "required input `gray` (Gray) is not connected",
+        ],
+    );
+    let g = bad_graph(tmp.path(), "\"lightness.l\"", "\"lightness.lum\"");
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &[
+            "`lab_lightness` has no output port `lum`",
+            "(output ports: l)",
+        ],
+    );
+}
+
+#[test]
+fn syntax_errors_have_a_position() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(
+        tmp.path(),
+        "at: (0, 0),\n        ),\n        \"lightness\"",
+        "at: (0, 0),\n        \n        \"lightness\"",
+    );
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &["bad.ron:", "RON syntax"],
+    );
+}
+
+#[test]
+fn graph_file_that_does_not_exist() {
+    let tmp = tempfile::tempdir().unwrap();
+    fails(
+        tmp.path(),
+        &["run", "missing.ron"],
+        2,
+        &["missing.ron", "cannot read the graph file"],
+    );
+}
+
+#[test]
+fn nodes_lists_every_kind_in_three_formats() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (txt, _) = text(&rilievo(tmp.path(), &["nodes"]));
+    let (md, _) = text(&rilievo(tmp.path(), &["nodes", "--markdown"]));
+    let (json, _) = text(&rilievo(tmp.path(), &["nodes", "--json"]));
+    let json: serde_json::Value = serde_json::from_str(&json).unwrap();
+    for n in rilievo::nodes::ALL {
+        assert!(txt.contains(&format!("{} — ", n.kind())));
+        assert!(md.contains(&format!("| `{}` |", n.kind())));
+        assert!(
+            json.as_array()
+                .unwrap()
+                .iter()
+                .any(|j| j["kind"] == n.kind())
+        );
+    }
+}
