@@ -9,6 +9,16 @@ use rilievo_synth::{
     Layers, RoomConfig, RoomScene, write_png_height16, write_png_labels, write_png_rgb8,
 };
 
+/// CPU seconds used by this process so far (user + system), from /proc.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 of the file (utime, stime, in 1/100 s) are 11 and 12 after the name.
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn main() -> std::io::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let arg = |i: usize, d: &str| args.get(i).cloned().unwrap_or_else(|| d.to_string());
@@ -19,14 +29,19 @@ fn main() -> std::io::Result<()> {
     std::fs::create_dir_all(&out)?;
 
     let scene = RoomScene::generate(&RoomConfig::new(seed), w, h);
-    let t = Instant::now();
+    let (t, c) = (Instant::now(), cpu_seconds());
     let img = scene.render_layers(Layers::IMAGE);
-    let t_img = t.elapsed();
-    let t = Instant::now();
+    let (t_img, c_img) = (t.elapsed(), cpu_seconds() - c);
+    drop(img);
+    let (t, c) = (Instant::now(), cpu_seconds());
     let p = scene.render();
-    let t_all = t.elapsed();
-    println!("{w}x{h}: image+labels {t_img:.2?}, all layers {t_all:.2?}");
-    assert_eq!(img.rgb, p.rgb);
+    let (t_all, c_all) = (t.elapsed(), cpu_seconds() - c);
+    println!(
+        "{w}x{h}: image+labels {t_img:.2?} wall / {c_img:.2} s CPU, all layers {t_all:.2?} wall / {c_all:.2} s CPU"
+    );
+    if args.get(5).is_some_and(|a| a == "nowrite") {
+        return Ok(());
+    }
 
     write_png_rgb8(out.join("image.png"), w, h, &p.rgb)?;
     write_png_labels(out.join("labels.png"), w, h, &p.labels)?;

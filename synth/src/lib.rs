@@ -45,8 +45,11 @@
 //! `X = −left`, right wall `X = right`, back wall `D = back`, optionally a ceiling;
 //! it extends towards the viewer past the picture plane, so every pixel hits
 //! something. Without a ceiling the walls and back wall rise out of the frame.
-//! The box is chosen so that the back wall spans 30–65 % of the distance from V
-//! to each image edge.
+//! The box is chosen so that the back wall spans 25–65 % of the distance from V
+//! to each image edge (so floor, both walls and back wall are visible when V is
+//! inside the image). The focal length is 1.0–1.6 image widths. With V forced
+//! outside the image a wall may be out of view; with V below the image there is
+//! no visible floor and so no objects.
 //!
 //! **Objects** (1–6 by default) stand on the floor, do not intersect each other
 //! or the walls, are wholly inside the frame, and may occlude each other, but
@@ -78,6 +81,11 @@
 //! floor, walls, ceiling and back wall, and constant on each object at the floor
 //! height of its contact row ([`Contact`]: the lowest visible row of the object,
 //! which is what the paper's plane tree uses).
+//!
+//! **Normals** are the surfaces' true unit normals in the paper's frame. In
+//! perspective the eye sees slightly past an object's outline when it is off the
+//! axis, so a few outline pixels have `nz` a little below 0 (visible normals
+//! always face the eye: `N · ray ≤ 0`); clamp if an algorithm assumes `nz ≥ 0`.
 //!
 //! **Labels.** One label per segment, never 0 (0 would mean "hit nothing", which
 //! a closed room never does): `floor` 1, `wall_left` 2, `wall_right` 3,

@@ -170,6 +170,28 @@ mod tests {
 
         assert!(write_png_labels(&p, 2, 2, &[0, 1, 2, 70000]).is_err());
         assert!(write_png_rgb8(&p, 4, 4, &rgb).is_err());
+
+        let room = crate::room(2, 60, 40);
+        room.write_image_png(dir.join("room.png")).unwrap();
+        room.write_labels_png(dir.join("room_labels.png")).unwrap();
+        let (info, data) = read(&dir.join("room_labels.png"));
+        assert_eq!((info.width, info.height), (60, 40));
+        assert_eq!(
+            data.iter().map(|&l| u32::from(l)).collect::<Vec<_>>(),
+            room.labels
+        );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+impl crate::Painting {
+    /// Writes the 8-bit sRGB image as an RGB PNG (the `rgb` layer must be rendered).
+    pub fn write_image_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
+        write_png_rgb8(path, self.width, self.height, &self.rgb)
+    }
+
+    /// Writes the label map as a gray PNG (see [`write_png_labels`]).
+    pub fn write_labels_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
+        write_png_labels(path, self.width, self.height, &self.labels)
     }
 }

@@ -355,7 +355,7 @@ impl RoomScene {
         };
 
         // Camera and vanishing point (always drawn, then maybe overridden).
-        let f = rng.range(0.8, 1.4);
+        let f = rng.range(1.0, 1.6);
         let vp_rand = [rng.range(0.2, 0.8), rng.range(0.2, 0.8)];
         let [vx, vy] = config.vanishing_point.unwrap_or(vp_rand);
         let cam = NormCam {
@@ -372,7 +372,7 @@ impl RoomScene {
             rng.range(0.3, 0.65),
             rng.range(0.3, 0.65),
             rng.range(0.3, 0.6),
-            rng.range(0.3, 0.6),
+            rng.range(0.25, 0.5),
         ];
         let ceiling_rand = rng.next_f64() < 0.5;
         let el = fr[0] * cam.cx.max(0.25);
@@ -413,7 +413,7 @@ impl RoomScene {
         // Colours.
         let floor = jitter(&mut rng, [0.45, 0.33, 0.22], 0.25);
         let walls = jitter(&mut rng, [0.62, 0.58, 0.48], 0.2);
-        let back_wall = jitter(&mut rng, [0.5, 0.55, 0.6], 0.25);
+        let back_wall = jitter(&mut rng, [0.45, 0.55, 0.68], 0.15);
         let ceiling = jitter(&mut rng, [0.75, 0.73, 0.7], 0.1);
         let tile = [
             eye * rng.range(0.3, 0.6),
@@ -440,7 +440,14 @@ impl RoomScene {
         } else {
             labels::CEILING
         };
-        let objects = place_objects(&mut rng, config, &cam, &room, first_label);
+        let objects = place_objects(
+            &mut rng,
+            config,
+            &[floor, walls, back_wall, ceiling],
+            &cam,
+            &room,
+            first_label,
+        );
 
         let camera = Camera {
             width,
@@ -465,6 +472,7 @@ impl RoomScene {
 fn place_objects(
     rng: &mut SplitMix64,
     config: &RoomConfig,
+    room_colours: &[[f64; 3]],
     cam: &NormCam,
     room: &Room,
     first_label: u32,
@@ -486,11 +494,25 @@ fn place_objects(
             Some(k) if !k.is_empty() => k[i % k.len()],
             _ => [ObjectKind::Sphere, ObjectKind::Cylinder, ObjectKind::Figure][rng.int(0, 2)],
         };
-        let albedo = [
-            rng.range(0.2, 0.85),
-            rng.range(0.2, 0.85),
-            rng.range(0.2, 0.85),
-        ];
+        // A colour that differs from the room's and from the other objects'
+        // (at least 0.15 apart in linear RGB), so segmentation has edges to find.
+        let mut albedo = [0.5; 3];
+        for _ in 0..64 {
+            albedo = [
+                rng.range(0.15, 0.85),
+                rng.range(0.15, 0.85),
+                rng.range(0.15, 0.85),
+            ];
+            let others = room_colours
+                .iter()
+                .chain(placed.iter().map(|(o, _)| &o.albedo));
+            if others
+                .into_iter()
+                .all(|c| colour_distance(*c, albedo) > 0.15)
+            {
+                break;
+            }
+        }
         for _attempt in 0..300 {
             if v_hi <= v_lo {
                 break;
@@ -546,6 +568,10 @@ fn place_objects(
         }
     }
     placed.into_iter().map(|(o, _)| o).collect()
+}
+
+fn colour_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// Whether one of two objects (image boxes `a`, `b` at axis depths `da`, `db`)

@@ -348,22 +348,36 @@ impl RoomScene {
             return self.assemble(layers, Stats::new(n_labels), Vec::new(), Default::default());
         }
 
-        let stats = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                let mut s = Stats::new(n_labels);
-                for x in 0..w {
-                    let hit = self.cast(&boxes, x, y);
-                    let l = self.label_of(hit.surface) as usize;
-                    s.z_near = s.z_near.min(hit.depth);
-                    s.count[l] += 1;
-                    s.lowest_row[l] = Some(y);
-                }
-                s
-            })
-            .reduce(|| Stats::new(n_labels), Stats::merge);
+        // Pass 1. `Z_near`: on the room box alone `1/Z` is a maximum of functions
+        // linear in the image point, so its largest value over the image is at a
+        // corner pixel; anything nearer is an object, inside an object's box. So the
+        // four corners and the object boxes give the exact minimum over all pixels,
+        // and also each object's lowest visible row.
+        let mut first = Stats::new(n_labels);
+        for (x, y) in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)] {
+            first.z_near = first.z_near.min(self.cast(&boxes, x, y).depth);
+        }
+        for b in &boxes {
+            let x0 = b[0].max(0.0).floor() as usize;
+            let x1 = (b[2].max(0.0).ceil() as usize).min(w);
+            let y0 = b[1].max(0.0).floor() as usize;
+            let y1 = (b[3].max(0.0).ceil() as usize).min(h);
+            let s = (y0..y1)
+                .into_par_iter()
+                .map(|y| {
+                    let mut s = Stats::new(n_labels);
+                    for x in x0..x1 {
+                        let hit = self.cast(&boxes, x, y);
+                        s.z_near = s.z_near.min(hit.depth);
+                        s.lowest_row[self.label_of(hit.surface) as usize] = Some(y);
+                    }
+                    s
+                })
+                .reduce(|| Stats::new(n_labels), Stats::merge);
+            first = first.merge(s);
+        }
 
-        let z_near = stats.z_near;
+        let z_near = first.z_near;
         let fpx = self.camera.focal_px;
         let floor_h = |row: usize| {
             z_near * (row as f64 + 0.5 - self.camera.vanishing_point[1])
@@ -372,7 +386,7 @@ impl RoomScene {
         let contact_h: Vec<f32> = self
             .objects
             .iter()
-            .map(|o| stats.lowest_row[o.label as usize].map_or(0.0, |r| floor_h(r) as f32))
+            .map(|o| first.lowest_row[o.label as usize].map_or(0.0, |r| floor_h(r) as f32))
             .collect();
 
         let n = w * h;
@@ -383,6 +397,7 @@ impl RoomScene {
         let mut normals = layer(layers.normals, n, [0f32; 3]);
         let mut shading = layer(layers.shading, n, 0f32);
         let mut albedo = layer(layers.albedo, n, [0f32; 3]);
+        let counted;
         {
             let mut it_rgb = rgb.chunks_mut(3 * w);
             let mut it_lab = lab.chunks_mut(w);
@@ -403,8 +418,13 @@ impl RoomScene {
                     albedo: it_alb.next(),
                 })
                 .collect();
-            rows.into_par_iter()
-                .for_each(|row| self.render_row(row, &boxes, z_near, &contact_h));
+            let mut stats = rows
+                .into_par_iter()
+                .map(|row| self.render_row(row, &boxes, z_near, &contact_h, n_labels))
+                .reduce(|| Stats::new(n_labels), Stats::merge);
+            debug_assert_eq!(stats.z_near, z_near);
+            stats.lowest_row = first.lowest_row;
+            counted = stats;
         }
         let out = Layers2 {
             rgb,
@@ -415,21 +435,34 @@ impl RoomScene {
             shading,
             albedo,
         };
-        let mut p = self.assemble(layers, stats, contact_h, out);
+        let mut p = self.assemble(layers, counted, contact_h, out);
         p.z_near = z_near;
         p
     }
 
-    fn render_row(&self, mut row: Row, boxes: &[[f64; 4]], z_near: f64, contact_h: &[f32]) {
+    /// Pass 2 for one row: writes the requested layers, returns the row's pixel
+    /// counts per label and its smallest depth.
+    fn render_row(
+        &self,
+        mut row: Row,
+        boxes: &[[f64; 4]],
+        z_near: f64,
+        contact_h: &[f32],
+        n_labels: usize,
+    ) -> Stats {
+        let mut stats = Stats::new(n_labels);
         let y = row.y;
         let l = self.light;
         let amb = self.ambient;
         for x in 0..self.camera.width {
             let hit = self.cast(boxes, x, y);
+            let label = self.label_of(hit.surface);
+            stats.count[label as usize] += 1;
+            stats.z_near = stats.z_near.min(hit.depth);
             let n = [hit.normal[0], hit.normal[1], -hit.normal[2]];
             let s = dot(n, l).max(0.0);
             if let Some(r) = row.labels.as_deref_mut() {
-                r[x] = self.label_of(hit.surface);
+                r[x] = label;
             }
             let h_true = (z_near / hit.depth) as f32;
             if let Some(r) = row.relief.as_deref_mut() {
@@ -468,6 +501,7 @@ impl RoomScene {
                 }
             }
         }
+        stats
     }
 
     fn assemble(
