@@ -123,6 +123,18 @@ pub fn write_png_labels(
     }
 }
 
+impl crate::Painting {
+    /// Writes the 8-bit sRGB image as an RGB PNG (the `rgb` layer must be rendered).
+    pub fn write_image_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
+        write_png_rgb8(path, self.width, self.height, &self.rgb)
+    }
+
+    /// Writes the label map as a gray PNG (see [`write_png_labels`]).
+    pub fn write_labels_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
+        write_png_labels(path, self.width, self.height, &self.labels)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,17 +193,5 @@ mod tests {
             room.labels
         );
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
-impl crate::Painting {
-    /// Writes the 8-bit sRGB image as an RGB PNG (the `rgb` layer must be rendered).
-    pub fn write_image_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
-        write_png_rgb8(path, self.width, self.height, &self.rgb)
-    }
-
-    /// Writes the label map as a gray PNG (see [`write_png_labels`]).
-    pub fn write_labels_png(&self, path: impl AsRef<Path>) -> io::Result<()> {
-        write_png_labels(path, self.width, self.height, &self.labels)
     }
 }
