@@ -33,11 +33,38 @@ fn thresholds() -> &'static [f32; 255] {
     })
 }
 
+/// Buckets of the linear range for [`encode_srgb8`]: the code at each bucket's start.
+const BUCKETS: usize = 4096;
+
+fn bucket_codes() -> &'static [u8; BUCKETS] {
+    static B: OnceLock<[u8; BUCKETS]> = OnceLock::new();
+    B.get_or_init(|| {
+        let t = thresholds();
+        let mut b = [0u8; BUCKETS];
+        for (k, v) in b.iter_mut().enumerate() {
+            let l = k as f32 / BUCKETS as f32;
+            *v = t.partition_point(|&x| x <= l) as u8;
+        }
+        b
+    })
+}
+
 /// Linear value → the nearest 8-bit sRGB code (same as rounding
-/// `255 · linear_to_srgb(l)`, but a binary search instead of a `powf`).
+/// `255 · linear_to_srgb(l)`, but a table look-up and a step or two over the
+/// code thresholds instead of a `powf`).
 pub fn encode_srgb8(l: f32) -> u8 {
     let t = thresholds();
-    t.partition_point(|&x| x <= l) as u8
+    if l.is_nan() || l <= 0.0 {
+        return 0;
+    }
+    if l >= 1.0 {
+        return 255;
+    }
+    let mut code = bucket_codes()[(l * BUCKETS as f32) as usize] as usize;
+    while code < 255 && t[code] <= l {
+        code += 1;
+    }
+    code as u8
 }
 
 #[cfg(test)]
@@ -57,5 +84,17 @@ mod tests {
         assert_eq!(encode_srgb8(-1.0), 0);
         assert_eq!(encode_srgb8(2.0), 255);
         assert_eq!(encode_srgb8(0.2158), 128); // sRGB 128 is linear 0.2158
+        assert_eq!(encode_srgb8(f32::NAN), 0);
+        // Exactly the binary search over the thresholds, everywhere.
+        let t = thresholds();
+        for k in 0..=200_000 {
+            let l = k as f32 / 200_000.0;
+            assert_eq!(encode_srgb8(l), t.partition_point(|&x| x <= l) as u8, "l = {l}");
+        }
+        for &x in t.iter() {
+            for l in [x, f32::from_bits(x.to_bits() - 1), f32::from_bits(x.to_bits() + 1)] {
+                assert_eq!(encode_srgb8(l), t.partition_point(|&y| y <= l) as u8, "l = {l}");
+            }
+        }
     }
 }

@@ -49,7 +49,11 @@ pub fn relief_field(width: usize, height: usize, seed: u64) -> Vec<f32> {
             let mut z = ramp(fy);
             for &[bx, by, s, a] in &bumps {
                 let (dx, dy) = (fx - bx, (fy - by) * h / w);
-                z += a * (-(dx * dx + dy * dy) / (2.0 * s * s)).exp();
+                let q = (dx * dx + dy * dy) / (2.0 * s * s);
+                // Beyond 5 σ a bump adds less than 4e-7: skip the exp.
+                if q < 12.5 {
+                    z += a * (-q).exp();
+                }
             }
             for &[cx, cy, rx, ry, base, dome] in &figures {
                 let q = ((fx - cx) / rx).powi(2) + ((fy - cy) / ry).powi(2);

@@ -49,16 +49,28 @@ impl SplitMix64 {
 
 /// A hash of a seed and two lattice coordinates, uniform in [-1, 1].
 pub fn hash2(seed: u64, i: i64, j: i64) -> f64 {
-    let h = mix64(seed ^ mix64((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64)));
+    // One finaliser over a linear combination of the coordinates with odd
+    // 64-bit constants: plenty for texture, half the cost of nesting two.
+    let h = mix64(
+        seed.wrapping_add((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+            .wrapping_add((j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)),
+    );
     (h >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0
+}
+
+/// `⌊x⌋` as an integer without a libm call (x86-64 without SSE4.1 has no
+/// rounding instruction); `x` must be well inside the `i64` range.
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
 }
 
 /// Smooth value noise in [-1, 1] on a unit lattice (bilinear with a
 /// smoothstep fade, so it is C¹ and has no visible grid).
 pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
-    let (fx, fy) = (x.floor(), y.floor());
-    let (i, j) = (fx as i64, fy as i64);
-    let (tx, ty) = (x - fx, y - fy);
+    let (i, j) = (floor_i64(x), floor_i64(y));
+    let (tx, ty) = (x - i as f64, y - j as f64);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
     let a = hash2(seed, i, j);
     let b = hash2(seed, i + 1, j);
@@ -86,6 +98,13 @@ mod tests {
             assert!((1..=6).contains(&k));
         }
         assert_ne!(SplitMix64::new(1).next_u64(), SplitMix64::new(2).next_u64());
+    }
+
+    #[test]
+    fn floor_matches_std() {
+        for x in [-2.5, -2.0, -1e-300, -0.0, 0.0, 0.3, 1.0, 7.999_999, 1e12, -1e12 - 0.5] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 
     #[test]

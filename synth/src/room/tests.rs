@@ -344,3 +344,50 @@ fn forced_vanishing_point_light_and_edge_cases() {
     assert_eq!(img.labels, all.labels);
     assert!(img.relief.is_empty() && img.normals.is_empty());
 }
+
+#[test]
+fn many_seeds_and_shapes_hold_the_invariants() {
+    // Landscape, portrait and square, including V near the image edges.
+    for seed in 0..40u64 {
+        let (w, h) = [(120, 80), (80, 120), (100, 100)][(seed % 3) as usize];
+        let mut cfg = RoomConfig::new(seed);
+        if seed % 5 == 0 {
+            cfg.vanishing_point = Some([0.05 + 0.9 * (seed % 2) as f64, 0.3]);
+        }
+        let scene = RoomScene::generate(&cfg, w, h);
+        let p = scene.render();
+        assert!(!scene.objects.is_empty(), "seed {seed}: no objects");
+        assert!(p.labels.iter().all(|&l| l != 0));
+        assert!(p.relief.iter().all(|&z| z > 0.0 && z <= 1.0));
+        assert!(p.flat.iter().all(|&z| z > 0.0 && z <= 1.0));
+        assert_eq!(p.relief.iter().copied().fold(0.0f32, f32::max), 1.0);
+        let total: usize = p.segments.iter().map(|s| s.pixel_count).sum();
+        assert_eq!(total, w * h);
+        // Labels are those of the listed segments, named as documented.
+        for s in &p.segments {
+            let expect = match s.kind {
+                SegmentKind::Floor => "floor".to_string(),
+                SegmentKind::WallLeft => "wall_left".to_string(),
+                SegmentKind::WallRight => "wall_right".to_string(),
+                SegmentKind::BackWall => "back_wall".to_string(),
+                SegmentKind::Ceiling => "ceiling".to_string(),
+                SegmentKind::Object(k) => {
+                    let o = scene.objects.iter().find(|o| o.label == s.label).unwrap();
+                    assert_eq!(o.kind, k);
+                    o.name.clone()
+                }
+            };
+            assert_eq!(s.name, expect);
+            assert_eq!(s.pixel_count, p.labels.iter().filter(|&&l| l == s.label).count());
+        }
+        // Nearer objects have larger flat heights: depth order is kept.
+        let objs: Vec<_> = p.segments.iter().filter_map(|s| s.contact.map(|c| (c.depth, c.height))).collect();
+        for a in &objs {
+            for b in &objs {
+                if a.0 < b.0 {
+                    assert!(a.1 >= b.1, "seed {seed}: depth order");
+                }
+            }
+        }
+    }
+}

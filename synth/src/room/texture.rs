@@ -5,7 +5,7 @@
 
 use super::geometry::Surface;
 use super::{Palette, Room};
-use crate::rng::{hash2, value_noise};
+use crate::rng::{floor_i64, hash2, value_noise};
 
 /// 0 below `a`, 1 above `b`, smooth between.
 fn smoothstep(a: f64, b: f64, x: f64) -> f64 {
@@ -20,10 +20,17 @@ fn fade(cell: f64, footprint: f64) -> f64 {
 
 /// Two octaves of value noise with footprint fading, in [-1, 1].
 fn noise2(seed: u64, a: f64, b: f64, cell: f64, footprint: f64) -> f64 {
-    let n1 = value_noise(seed, a / cell, b / cell) * fade(cell, footprint);
+    let mut n = 0.0;
+    let k1 = fade(cell, footprint);
+    if k1 > 0.0 {
+        n += 0.7 * k1 * value_noise(seed, a / cell, b / cell);
+    }
     let c2 = cell * 0.25;
-    let n2 = value_noise(seed ^ 0xA5A5, a / c2, b / c2) * fade(c2, footprint);
-    0.7 * n1 + 0.3 * n2
+    let k2 = fade(c2, footprint);
+    if k2 > 0.0 {
+        n += 0.3 * k2 * value_noise(seed ^ 0xA5A5, a / c2, b / c2);
+    }
+    n
 }
 
 /// The albedo of `surface` at camera-frame point `p` (depth `p[2]`), for a
@@ -41,8 +48,8 @@ pub fn surface_albedo(
     let (base, factor) = match surface {
         Surface::Floor => {
             let [t, ox, od] = pal.tile;
-            let i = ((p[0] - ox) / t).floor() as i64;
-            let j = ((d - od) / t).floor() as i64;
+            let i = floor_i64((p[0] - ox) / t);
+            let j = floor_i64((d - od) / t);
             let checker = if (i + j) & 1 == 0 { 1.0 } else { -1.0 };
             let footprint = along.max(d * along / room.eye_height);
             let k = pal.tile_contrast * fade(t, footprint);
