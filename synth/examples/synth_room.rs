@@ -54,6 +54,10 @@ fn main() -> std::io::Result<()> {
         .flat_map(|n| n.map(|c| ((c * 0.5 + 0.5) * 255.0).round() as u8))
         .collect();
     write_png_rgb8(out.join("normals.png"), w, h, &normals)?;
+    let bust = rilievo_synth::bust(300, 400, p.scene.light, p.scene.ambient);
+    write_png_rgb8(out.join("bust.png"), 300, 400, &bust.rgb)?;
+    let field = rilievo_synth::relief_field(w, h, seed);
+    write_png_height16(out.join("relief_field.png"), w, h, &field)?;
     let vp = p.vanishing_point();
     println!(
         "V = ({:.1}, {:.1}), f = {:.1} px, light {:?}, ambient {:.3}",

@@ -89,11 +89,23 @@ mod tests {
         let t = thresholds();
         for k in 0..=200_000 {
             let l = k as f32 / 200_000.0;
-            assert_eq!(encode_srgb8(l), t.partition_point(|&x| x <= l) as u8, "l = {l}");
+            assert_eq!(
+                encode_srgb8(l),
+                t.partition_point(|&x| x <= l) as u8,
+                "l = {l}"
+            );
         }
         for &x in t.iter() {
-            for l in [x, f32::from_bits(x.to_bits() - 1), f32::from_bits(x.to_bits() + 1)] {
-                assert_eq!(encode_srgb8(l), t.partition_point(|&y| y <= l) as u8, "l = {l}");
+            for l in [
+                x,
+                f32::from_bits(x.to_bits() - 1),
+                f32::from_bits(x.to_bits() + 1),
+            ] {
+                assert_eq!(
+                    encode_srgb8(l),
+                    t.partition_point(|&y| y <= l) as u8,
+                    "l = {l}"
+                );
             }
         }
     }

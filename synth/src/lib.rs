@@ -20,11 +20,14 @@
 //!     shading: Vec<f32> (max(0, N·L)), albedo: Vec<[f32;3]> (linear RGB),
 //!     segments: Vec<SegmentInfo>, z_near, scene }
 //!   .segment("floor") .vanishing_point() .floor_height_at(v) .wall_height_at(u)
+//!   .write_image_png(path) .write_labels_png(path)
 //! SegmentInfo { label, name, kind (plane_class()), pixel_count,
 //!     contact: Option<Contact { row, height, depth }>, flat_height, primitive }
 //!
 //! sphere(size, radius_px, light, ambient) / ellipsoid(w, h, [ax, ay, az], ..) /
-//! bumps(w, h, seed, ..)            → ShapeImage { gray, rgb, mask, normals, height_px, shading }
+//! bumps(w, h, seed, ..) / bust(w, h, ..)
+//!                                  → ShapeImage { gray, rgb, mask, normals, height_px, shading }
+//!                                    (orthographic, flat background N = (0,0,1))
 //! relief_field(w, h, seed)         → Vec<f32> in [0, 1] (ramp + bumps + stepped plateaus)
 //! write_png_rgb8 / write_png_labels / write_png_gray16 / write_png_height16
 //! ```
@@ -121,7 +124,7 @@
 //! # Modules
 //!
 //! - `room`: configuration, scene generation, ray casting, rendering.
-//! - `shapes`: single Lambertian sphere / ellipsoid / bump field images.
+//! - `shapes`: single Lambertian sphere / ellipsoid / bump field / face-like bust images.
 //! - `relief`: a piecewise-smooth height field for mesh benches.
 //! - `png_io`: PNG writers.
 //! - `rng`, `color`: SplitMix64 and value noise; the sRGB curve.
@@ -140,7 +143,7 @@ pub use room::{
     Camera, Contact, Ellipse, Hit, Layers, Object, ObjectKind, Painting, Palette, Primitive, Room,
     RoomConfig, RoomScene, SegmentInfo, SegmentKind, Shape, Surface, labels,
 };
-pub use shapes::{ShapeImage, bumps, ellipsoid, sphere};
+pub use shapes::{ShapeImage, bumps, bust, ellipsoid, sphere};
 
 /// A random room from `seed` at `width × height`, with every layer: shorthand for
 /// `RoomScene::generate(&RoomConfig::new(seed), width, height).render()`.

@@ -163,6 +163,73 @@ pub fn bumps(width: usize, height: usize, seed: u64, light: [f64; 3], ambient: f
     })
 }
 
+/// An anisotropic Gaussian feature: centre, standard deviations and amplitude,
+/// all in pixels.
+#[derive(Clone, Copy)]
+struct Gauss {
+    c: [f64; 2],
+    s: [f64; 2],
+    a: f64,
+}
+
+impl Gauss {
+    /// Value and gradient at `(x, y)`.
+    fn eval(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let (dx, dy) = (x - self.c[0], y - self.c[1]);
+        let (sx2, sy2) = (self.s[0] * self.s[0], self.s[1] * self.s[1]);
+        let g = self.a * (-(dx * dx / (2.0 * sx2) + dy * dy / (2.0 * sy2))).exp();
+        (g, -g * dx / sx2, -g * dy / sy2)
+    }
+}
+
+/// A face-like bust: an ellipsoid head filling most of a `width × height`
+/// image with a nose, brow ridge, cheeks, lips and chin as smooth Gaussian
+/// bumps and two eye sockets as dents, all well inside the outline so the
+/// surface stays smooth (C∞) inside the mask. Deterministic, no seed.
+pub fn bust(width: usize, height: usize, light: [f64; 3], ambient: f64) -> ShapeImage {
+    let (w, h) = (width as f64, height as f64);
+    let (cx, cy) = (w / 2.0, h / 2.0);
+    let (a, b) = (0.36 * w, 0.45 * h);
+    let c = 0.5 * a.min(b);
+    let u = a.min(b);
+    let g = |x: f64, y: f64, sx: f64, sy: f64, amp: f64| Gauss {
+        c: [cx + x * a, cy + y * b],
+        s: [sx * u, sy * u],
+        a: amp * c,
+    };
+    let features = [
+        g(0.0, 0.05, 0.08, 0.16, 0.5),     // nose ridge
+        g(0.0, 0.2, 0.1, 0.06, 0.15),      // nose tip
+        g(-0.3, -0.12, 0.12, 0.07, -0.25), // left eye socket
+        g(0.3, -0.12, 0.12, 0.07, -0.25),  // right eye socket
+        g(0.0, -0.3, 0.35, 0.07, 0.12),    // brow ridge
+        g(-0.38, 0.2, 0.14, 0.12, 0.1),    // left cheek
+        g(0.38, 0.2, 0.14, 0.12, 0.1),     // right cheek
+        g(0.0, 0.45, 0.16, 0.04, 0.1),     // lips
+        g(0.0, 0.68, 0.14, 0.08, 0.08),    // chin
+    ];
+    render(width, height, light, ambient, |x, y| {
+        let (dx, dy) = ((x - cx) / a, (y - cy) / b);
+        let q = 1.0 - dx * dx - dy * dy;
+        if q <= 0.0 {
+            return None;
+        }
+        let z0 = c * q.sqrt();
+        let (mut z, mut zx, mut zy) = (
+            z0,
+            -c * c * (x - cx) / (a * a * z0),
+            -c * c * (y - cy) / (b * b * z0),
+        );
+        for f in &features {
+            let (v, vx, vy) = f.eval(x, y);
+            z += v;
+            zx += vx;
+            zy += vy;
+        }
+        Some((z, zx, zy))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,7 +290,8 @@ mod tests {
     fn ellipsoid_and_bumps_are_consistent() {
         let e = ellipsoid(120, 80, [50.0, 30.0, 20.0], [0.0, 0.5, 1.0], 0.0);
         let b = bumps(120, 80, 3, [0.3, 0.3, 1.0], 0.0);
-        for img in [&e, &b] {
+        let f = bust(120, 160, [0.2, 0.3, 1.0], 0.0);
+        for img in [&e, &b, &f] {
             let mut errs = Vec::new();
             for y in 2..img.height - 2 {
                 for x in 2..img.width - 2 {
@@ -246,6 +314,17 @@ mod tests {
             );
         }
         assert!(b.mask.iter().all(|&m| m));
+        // The bust's nose stands out of the head ellipsoid and the eyes sink in.
+        let z = |img: &ShapeImage, x: usize, y: usize| img.height_px[y * img.width + x];
+        let plain = ellipsoid(
+            120,
+            160,
+            [0.36 * 120.0, 0.45 * 160.0, 0.5 * 43.2],
+            [0.2, 0.3, 1.0],
+            0.0,
+        );
+        assert!(z(&f, 60, 85) > z(&plain, 60, 85) + 5.0);
+        assert!(z(&f, 44, 71) < z(&plain, 44, 71) - 2.0);
         assert!(b.height_px.iter().any(|&z| z > 1.0));
     }
 }

@@ -378,10 +378,17 @@ fn many_seeds_and_shapes_hold_the_invariants() {
                 }
             };
             assert_eq!(s.name, expect);
-            assert_eq!(s.pixel_count, p.labels.iter().filter(|&&l| l == s.label).count());
+            assert_eq!(
+                s.pixel_count,
+                p.labels.iter().filter(|&&l| l == s.label).count()
+            );
         }
         // Nearer objects have larger flat heights: depth order is kept.
-        let objs: Vec<_> = p.segments.iter().filter_map(|s| s.contact.map(|c| (c.depth, c.height))).collect();
+        let objs: Vec<_> = p
+            .segments
+            .iter()
+            .filter_map(|s| s.contact.map(|c| (c.depth, c.height)))
+            .collect();
         for a in &objs {
             for b in &objs {
                 if a.0 < b.0 {
