@@ -19,10 +19,12 @@
 //!     flat: Vec<f32> (flat-layered truth), normals: Vec<[f32;3]> (paper frame),
 //!     shading: Vec<f32> (max(0, N·L)), albedo: Vec<[f32;3]> (linear RGB),
 //!     segments: Vec<SegmentInfo>, z_near, scene }
-//!   .segment("floor") .vanishing_point() .floor_height_at(v) .wall_height_at(u)
+//!   .segment("floor") .label_of("floor") .vanishing_point() .camera() .light() .ambient()
+//!   .floor_height_at(v) .wall_height_at(u)
 //!   .write_image_png(path) .write_labels_png(path)
 //! SegmentInfo { label, name, kind (plane_class()), pixel_count,
-//!     contact: Option<Contact { row, height, depth }>, flat_height, primitive }
+//!     contact: Option<Contact { row, height, depth, foot_px, foot_height }>,
+//!     flat_height, primitive: Option<Primitive::{Sphere, Cylinder, Figure}> }
 //!
 //! sphere(size, radius_px, light, ambient) / ellipsoid(w, h, [ax, ay, az], ..) /
 //! bumps(w, h, seed, ..) / bust(w, h, ..)

@@ -2,7 +2,9 @@
 //! placed so that they fit without intersecting and keep their contact visible.
 
 use super::geometry::dot;
-use super::{Camera, Object, ObjectKind, Palette, Room, RoomConfig, RoomScene, Shape, labels};
+use super::{
+    Camera, FIGURE_CUT, Object, ObjectKind, Palette, Room, RoomConfig, RoomScene, Shape, labels,
+};
 use crate::rng::SplitMix64;
 
 /// A camera in normalised image units (width 1).
@@ -318,7 +320,7 @@ fn make_shape(kind: ObjectKind, s: f64, eye: f64, at: [f64; 2]) -> Shape {
             let hr = 0.11 * t;
             let body_top = floor_y + 1.8 * rv;
             Shape::Figure {
-                body_centre: [x, floor_y + 0.8 * rv, d],
+                body_centre: [x, floor_y + FIGURE_CUT * rv, d],
                 body_radii: [rh, rv],
                 head_centre: [x, body_top + 0.85 * hr, d],
                 head_radius: hr,

@@ -14,6 +14,9 @@ mod texture;
 pub use geometry::{Hit, Surface};
 pub use painting::{Contact, Ellipse, Layers, Painting, Primitive, SegmentInfo, SegmentKind};
 
+/// A figure's body ellipsoid is centred this many vertical radii above the floor.
+pub(crate) const FIGURE_CUT: f64 = 0.8;
+
 /// The kinds of object a room can hold.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ObjectKind {
@@ -222,6 +225,26 @@ impl Shape {
             Shape::Sphere { centre: c, .. }
             | Shape::Cylinder { base: c, .. }
             | Shape::Figure { body_centre: c, .. } => [c[0], c[2]],
+        }
+    }
+
+    /// The object's point on the floor nearest the eye (camera frame).
+    pub fn foot(&self) -> [f64; 3] {
+        match *self {
+            Shape::Sphere { centre: c, radius } => [c[0], c[1] - radius, c[2]],
+            Shape::Cylinder {
+                base: b, radius, ..
+            } => [b[0], b[1], b[2] - radius],
+            Shape::Figure {
+                body_centre: c,
+                body_radii: [rh, rv],
+                ..
+            } => {
+                // The floor cuts the body FIGURE_CUT · rv below its centre; the
+                // footprint's radius follows from the ellipse equation.
+                let r = rh * (1.0 - FIGURE_CUT * FIGURE_CUT).sqrt();
+                [c[0], c[1] - FIGURE_CUT * rv, c[2] - r]
+            }
         }
     }
 

@@ -1,7 +1,7 @@
 //! The rendered painting and its ground-truth metadata: layers, segments,
 //! contacts, image-space primitives.
 
-use super::{ObjectKind, RoomScene};
+use super::{Camera, ObjectKind, RoomScene};
 
 /// Which layers to render (the rest stay empty `Vec`s). A 20 MP painting with
 /// every layer holds about 860 MB; benches usually want [`Layers::IMAGE`].
@@ -88,6 +88,13 @@ pub struct Contact {
     pub height: f32,
     /// The floor's depth at that row.
     pub depth: f64,
+    /// The image of the object's nearest point on the floor: the touching point
+    /// under a sphere's centre, the front of a cylinder's base or of a figure's
+    /// footprint. For cylinders and figures it lies within a row of `row`; a
+    /// sphere's outline bulges below it, so its `row` is lower.
+    pub foot_px: [f64; 2],
+    /// The floor's true height at `foot_px`.
+    pub foot_height: f64,
 }
 
 /// An ellipse in the image (pixels, `y` down).
@@ -194,6 +201,26 @@ impl Painting {
     /// The vanishing point in pixels.
     pub fn vanishing_point(&self) -> [f64; 2] {
         self.scene.camera.vanishing_point
+    }
+
+    /// The camera (focal length and vanishing point in pixels).
+    pub fn camera(&self) -> &Camera {
+        &self.scene.camera
+    }
+
+    /// The unit light direction, paper frame.
+    pub fn light(&self) -> [f64; 3] {
+        self.scene.light
+    }
+
+    /// The ambient term.
+    pub fn ambient(&self) -> f64 {
+        self.scene.ambient
+    }
+
+    /// The label of the segment called `name`.
+    pub fn label_of(&self, name: &str) -> Option<u32> {
+        self.segment(name).map(|s| s.label)
     }
 
     /// The floor's true height at image row coordinate `v` (pixels, `v = y + 0.5`

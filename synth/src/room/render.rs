@@ -330,10 +330,14 @@ impl RoomScene {
             }
             let contact = stats.lowest_row[o.label as usize].map(|row| {
                 let dv = row as f64 + 0.5 - self.camera.vanishing_point[1];
+                let foot_px = self.camera.project(o.shape.foot());
+                let foot_dv = foot_px[1] - self.camera.vanishing_point[1];
                 Contact {
                     row,
                     height: contact_h.get(i).copied().unwrap_or(0.0),
                     depth: fpx * self.room.eye_height / dv,
+                    foot_px,
+                    foot_height: z_near * foot_dv / (fpx * self.room.eye_height),
                 }
             });
             segments.push(SegmentInfo {

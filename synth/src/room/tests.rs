@@ -249,6 +249,25 @@ fn objects_stand_on_the_floor_at_their_contact_height() {
                 let ok = dh > -1e-6 && dh < one_row + bulge * f64::from(c.height);
                 assert!(ok, "seed {seed} {}: {h} vs {}", seg.name, c.height);
             }
+            // The true foot point: on the floor, above the next row's pixel
+            // centres (row `r` holds the centres at `r + 0.5`), and for
+            // cylinders and figures below this row's: a sphere bulges below it.
+            let fv = c.foot_px[1];
+            assert!((c.foot_height - p.floor_height_at(fv)).abs() < 1e-9);
+            assert!(
+                fv < c.row as f64 + 1.5,
+                "seed {seed} {}: foot {fv} row {}",
+                seg.name,
+                c.row
+            );
+            if seg.kind != SegmentKind::Object(ObjectKind::Sphere) {
+                assert!(
+                    fv > c.row as f64 + 0.4,
+                    "seed {seed} {}: foot {fv} row {}",
+                    seg.name,
+                    c.row
+                );
+            }
             // The floor just below the contact continues the same ramp.
             let below = p.floor_height_at(c.row as f64 + 1.5);
             assert!(below > f64::from(c.height));
