@@ -12,9 +12,10 @@
 //!   [`NodeError`].
 //! - [`value`]: the closed [`Value`] enum and [`PortType`]; [`raster`]: the
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
-//! - [`resample`]: preview-scale resampling shared by the source nodes.
+//! - [`resample`]: preview-scale resampling shared by the source nodes;
+//!   [`check`]: input checks shared by nodes (matching sizes).
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
+//!   [`lab_lightness`], [`load_labels`], [`detail`], [`blend`], [`save_height`],
 //!   [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
@@ -22,6 +23,8 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod blend;
+pub mod check;
 pub mod detail;
 pub mod export_stl;
 pub mod lab_lightness;
@@ -48,6 +51,7 @@ pub const ALL: &[&dyn Node] = &[
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
     &detail::Detail,
+    &blend::Blend,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
 ];
