@@ -320,15 +320,7 @@ impl Node for Albedo {
     ) -> Result<Outputs, NodeError> {
         let gray = inputs.gray("gray")?;
         let labels = inputs.labels("labels")?;
-        if gray.size() != labels.raster.size() {
-            return Err(NodeError::Invalid(format!(
-                "input `labels` is {}×{} but `gray` is {}×{}: they must be the same size",
-                labels.raster.width(),
-                labels.raster.height(),
-                gray.width(),
-                gray.height()
-            )));
-        }
+        crate::check::same_size("labels", labels.raster.size(), "gray", gray.size())?;
         let percentile = params.float("percentile")?;
         let mut explicit: Vec<Option<f64>> = vec![None; labels.segments.len()];
         for (name, v) in params.map("albedo")? {

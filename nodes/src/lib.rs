@@ -12,11 +12,13 @@
 //!   [`NodeError`].
 //! - [`value`]: the closed [`Value`] enum and [`PortType`]; [`raster`]: the
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
-//! - [`resample`]: preview-scale resampling shared by the source nodes.
-//! - [`segments`]: dense per-segment numbering shared by the per-segment nodes.
+//! - [`resample`]: preview-scale resampling shared by the source nodes;
+//!   [`check`]: input checks shared by nodes (matching sizes);
+//!   [`segments`]: dense per-segment numbering shared by the per-segment nodes.
 //! - One module per node, in pipeline order: [`load_image`],
 //!   [`lab_lightness`], [`load_labels`], [`albedo`], [`primitives`],
-//!   [`inflate`], [`light`], [`detail`], [`save_height`], [`export_stl`].
+//!   [`inflate`], [`light`], [`detail`], [`blend`], [`save_height`],
+//!   [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -24,6 +26,8 @@
 //! tests), then add one line to [`ALL`].
 
 pub mod albedo;
+pub mod blend;
+pub mod check;
 pub mod detail;
 pub mod export_stl;
 pub mod inflate;
@@ -58,6 +62,7 @@ pub const ALL: &[&dyn Node] = &[
     &inflate::Inflate,
     &light::Light,
     &detail::Detail,
+    &blend::Blend,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
 ];

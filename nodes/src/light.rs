@@ -306,15 +306,7 @@ impl Node for Light {
         };
         let gray = inputs.gray_opt("gray")?.ok_or_else(|| need("gray"))?;
         let labels = inputs.labels_opt("labels")?.ok_or_else(|| need("labels"))?;
-        if gray.size() != labels.raster.size() {
-            return Err(NodeError::Invalid(format!(
-                "input `labels` is {}×{} but `gray` is {}×{}: they must be the same size",
-                labels.raster.width(),
-                labels.raster.height(),
-                gray.width(),
-                gray.height()
-            )));
-        }
+        crate::check::same_size("labels", labels.raster.size(), "gray", gray.size())?;
         let region = params.text("region")?;
         let seg = labels.find(region).ok_or_else(|| {
             param_error(

@@ -68,7 +68,7 @@ pub const OUTSIDE: u8 = 255;
 impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
-        let rows: Vec<(Vec<u8>, Vec<(u32, [u32; 8])>)> = (0..h)
+        let rows: Vec<CropRow> = (0..h)
             .into_par_iter()
             .with_min_len(64)
             .map(|y| crop_row(w, h, inside, y))
@@ -112,8 +112,11 @@ impl Crop {
     }
 }
 
-/// Row `y` of a crop's outside counts, and its boundary pixels with their mirrors.
-fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> (Vec<u8>, Vec<(u32, [u32; 8])>) {
+/// One row of a crop: outside counts, and boundary pixels with their mirrors.
+type CropRow = (Vec<u8>, Vec<(u32, [u32; 8])>);
+
+/// Row `y` of a crop.
+fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> CropRow {
     let at = |x: isize, y: isize| {
         x >= 0
             && y >= 0
