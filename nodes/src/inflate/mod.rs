@@ -7,13 +7,21 @@
 //! pixelated outline leaves in the distance map. Each segment is finally
 //! divided by its own maximum, so Z_rough lies in [0, 1] per segment.
 //!
-//! **Outline.** As in the reference implementation: every pixel with a
-//! 4-neighbour of another label, on both sides of the boundary, plus the
-//! image border and every unlabelled pixel. Marking both sides means a 3×3
-//! window around a free pixel never reaches another segment's free pixels,
-//! so one filter pass over the whole image smooths every segment on its own.
-//! Segments touching the image border are pinned to 0 there. A segment too
-//! thin to have a free pixel (width ≤ 2 px) stays at 0.
+//! **Outline.** Each segment is smoothed on its own, with its outline held
+//! at 0 — but the zero lies on the *crack* between the segment and its
+//! neighbours (or the image edge), half a pixel outside its boundary pixels,
+//! not on their centres as in the reference implementation (which marks
+//! every pixel with a 4-neighbour of another label, on both sides, plus the
+//! image border, and holds those pixel centres at 0). So the initial height
+//! is the distance to the crack — [`edt`] to that reference outline plus ½ —
+//! and a pass mirrors the heights across the crack (`smooth` module). The
+//! reference's outline erodes every segment by half a pixel, i.e. by more of
+//! the painting at a coarser preview; on the crack the shape is the same at
+//! every scale (see the tests). Segments touching the image border go to 0
+//! at the image edge; unlabelled pixels are 0; a strip one pixel wide has no
+//! stable shape under the mirrored 3×3 mean and collapses to 0; a strip two
+//! pixels wide keeps a shape. With no smoothing (`n = 0`) a segment is its
+//! distance map, normalised.
 //!
 //! **Amount of smoothing.** `smoothing_frac` is the standard deviation of
 //! the Gaussian that the iterated mean approaches, as a fraction of the image
@@ -67,22 +75,21 @@ pub fn outline_mask(labels: &Raster<u32>) -> Raster<bool> {
     }
     out.par_rows_mut().for_each(|(y, row)| {
         let cur = labels.row(y);
-        let up = labels.row(y.saturating_sub(1));
-        let down = labels.row((y + 1).min(h - 1));
-        let edge_row = y == 0 || y + 1 == h;
-        for x in 0..w {
-            let l = cur[x];
-            let left = cur[x.saturating_sub(1)];
-            let right = cur[(x + 1).min(w - 1)];
-            row[x] = edge_row
-                || x == 0
-                || x + 1 == w
-                || l == 0
-                || l != left
-                || l != right
-                || l != up[x]
-                || l != down[x];
+        if y == 0 || y + 1 == h {
+            row.fill(true);
+            return;
         }
+        let (up, down) = (labels.row(y - 1), labels.row(y + 1));
+        for (((o, &l), &u), &d) in row.iter_mut().zip(cur).zip(up).zip(down) {
+            *o = l == 0 || l != u || l != d;
+        }
+        for x in 1..w {
+            let differ = cur[x] != cur[x - 1];
+            row[x] |= differ;
+            row[x - 1] |= differ;
+        }
+        row[0] = true;
+        row[w - 1] = true;
     });
     out
 }
@@ -108,12 +115,20 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
         .fold(
             || vec![empty; dense.count],
             |mut acc, (y, row)| {
-                for (x, &l) in row.iter().enumerate() {
+                // One update per run of equal labels.
+                let mut x = 0;
+                while x < row.len() {
+                    let l = row[x];
+                    let end = x + row[x..]
+                        .iter()
+                        .position(|&v| v != l)
+                        .unwrap_or(row.len() - x);
                     let b = &mut acc[dense.index(l)];
                     b[0] = b[0].min(x);
                     b[1] = b[1].min(y);
-                    b[2] = b[2].max(x + 1);
+                    b[2] = b[2].max(end);
                     b[3] = b[3].max(y + 1);
+                    x = end;
                 }
                 acc
             },
@@ -212,10 +227,7 @@ pub fn z_rough_iterations(
 /// Writes every segment's crop into one raster, divided by the segment's maximum.
 fn assemble(w: usize, h: usize, crops: &[([usize; 4], Crop)]) -> Raster<f32> {
     const BAND: usize = 64;
-    let scale: Vec<f32> = crops
-        .iter()
-        .map(|(_, c)| c.z.iter().copied().fold(0f32, f32::max))
-        .collect();
+    let scale: Vec<f32> = crops.iter().map(|(_, c)| c.max()).collect();
     let mut out = Raster::filled(w, h, 0f32);
     if w == 0 || h == 0 {
         return out;
@@ -233,9 +245,11 @@ fn assemble(w: usize, h: usize, crops: &[([usize; 4], Crop)]) -> Raster<f32> {
                     let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
                     let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
                     let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
+                    let inv = 1.0 / m;
                     for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
                         if o != smooth::OUTSIDE {
-                            *d = (v / m).clamp(0.0, 1.0);
+                            // The maximum itself maps to exactly 1.
+                            *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
                         }
                     }
                 }

@@ -33,7 +33,7 @@ pub type Progress<'a> = &'a (dyn Fn(f32) -> Result<(), NodeError> + Sync);
 pub const RENORMALISE_EVERY: usize = 32;
 
 /// Literal passes at each level of [`smooth_fast`] after prolongation.
-pub const FINE_ITERATIONS: usize = 32;
+pub const FINE_ITERATIONS: usize = 24;
 
 /// The fast method only coarsens while a segment's inscribed radius at the
 /// coarser level stays at least this many pixels.
@@ -98,8 +98,9 @@ impl Crop {
         self.outside.iter().map(|&o| o != OUTSIDE).collect()
     }
 
-    fn max(&self) -> f32 {
-        self.z.iter().copied().fold(0.0, f32::max)
+    /// The largest height (0 for none).
+    pub fn max(&self) -> f32 {
+        max_of(self.z.iter().copied())
     }
 
     /// Divides by the maximum (when positive).
@@ -110,6 +111,18 @@ impl Crop {
             self.z.iter_mut().for_each(|v| *v *= inv);
         }
     }
+}
+
+/// The maximum of non-negative values (0 for none), in eight lanes so it
+/// vectorises (`f32::max` folded one by one does not). Order-independent.
+pub fn max_of(values: impl Iterator<Item = f32>) -> f32 {
+    let mut lanes = [0f32; 8];
+    let mut i = 0;
+    for v in values {
+        lanes[i] = if v > lanes[i] { v } else { lanes[i] };
+        i = (i + 1) & 7;
+    }
+    lanes.iter().copied().fold(0.0, f32::max)
 }
 
 /// One row of a crop: outside counts, and boundary pixels with their mirrors.
@@ -171,47 +184,57 @@ fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> CropRow {
     (outside, boundary)
 }
 
-fn pass_row(
+/// Columns `x0..x1` of row `y` of one pass (`vs`: scratch of at least `x1 − x0 + 2`).
+fn pass_span(
     src: &[f32],
     outside: &[u8],
-    w: usize,
-    h: usize,
+    (w, h): (usize, usize),
     y: usize,
+    (x0, x1): (usize, usize),
     vs: &mut [f32],
     out: &mut [f32],
 ) {
-    let row = |yy: usize| &src[yy * w..(yy + 1) * w];
-    let r1 = row(y);
-    let inner = &mut vs[1..w + 1];
-    inner.copy_from_slice(r1);
+    let n = x1 - x0;
+    let (lo, hi) = (x0.saturating_sub(1), (x1 + 1).min(w));
+    let off = lo + 1 - x0;
+    let row = |yy: usize| &src[yy * w + lo..yy * w + hi];
+    let vs = &mut vs[..n + 2];
+    let inner = &mut vs[off..off + (hi - lo)];
+    inner.copy_from_slice(row(y));
     if y > 0 {
         inner.iter_mut().zip(row(y - 1)).for_each(|(v, a)| *v += a);
     }
     if y + 1 < h {
         inner.iter_mut().zip(row(y + 1)).for_each(|(v, b)| *v += b);
     }
-    vs[0] = 0.0;
-    vs[w + 1] = 0.0;
-    let o = &outside[y * w..(y + 1) * w];
-    let (left, mid, right) = (&vs[..w], &vs[1..w + 1], &vs[2..w + 2]);
-    for ((((d, &l), &m), &r), &o) in out.iter_mut().zip(left).zip(mid).zip(right).zip(o) {
+    if x0 == 0 {
+        vs[0] = 0.0;
+    }
+    if x1 == w {
+        vs[n + 1] = 0.0;
+    }
+    let o = &outside[y * w + x0..y * w + x1];
+    let (left, mid, right) = (&vs[..n], &vs[1..n + 1], &vs[2..n + 2]);
+    for ((((d, &l), &m), &r), &o) in out[x0..x1].iter_mut().zip(left).zip(mid).zip(right).zip(o) {
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
 }
 
-/// One pass from `src` into `dst` (same layout as `crop`).
+/// One pass from `crop.z` into `dst`.
 fn pass(crop: &Crop, dst: &mut [f32]) {
     let (w, h) = (crop.w, crop.h);
+    let row = |vs: &mut Vec<f32>, y: usize, out: &mut [f32]| {
+        pass_span(&crop.z, &crop.outside, (w, h), y, (0, w), vs, out);
+    };
     if w * h >= PAR_PIXELS {
-        dst.par_chunks_exact_mut(w).enumerate().for_each_init(
-            || vec![0f32; w + 2],
-            |vs, (y, out)| pass_row(&crop.z, &crop.outside, w, h, y, vs, out),
-        );
+        dst.par_chunks_exact_mut(w)
+            .enumerate()
+            .for_each_init(|| vec![0f32; w + 2], |vs, (y, out)| row(vs, y, out));
     } else {
         let mut vs = vec![0f32; w + 2];
         for (y, out) in dst.chunks_exact_mut(w).enumerate() {
-            pass_row(&crop.z, &crop.outside, w, h, y, &mut vs, out);
+            row(&mut vs, y, out);
         }
     }
     // Outside neighbours counted 0 above; they are the mirrored heights, negated.
@@ -276,11 +299,7 @@ pub fn smooth_literal(
         crop.renormalise();
         meter.add(area * step as u64)?;
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
-            let change = prev
-                .iter()
-                .zip(&crop.z)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f32::max);
+            let change = max_of(prev.iter().zip(&crop.z).map(|(a, b)| (a - b).abs()));
             if change <= tol {
                 meter.add(area * (n - i) as u64)?;
                 break;
@@ -392,9 +411,22 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
 /// passes run literally, stopping early once 32 more passes change no
 /// height by more than 1e-6 of the maximum. A segment too small to coarsen
 /// runs literally (with that early stop) at full resolution. Cost: about
-/// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is. The
-/// tests bound the difference to the literal iteration (see `inflate::tests`).
+/// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is (for
+/// segments large enough to coarsen). Tolerance, after per-segment
+/// normalisation, tested against the literal iteration on several scenes and
+/// `n` from 60 to 4 000 (`inflate::tests`): at most 0.025 anywhere and 0.003
+/// on average (observed 0.024 and 0.003).
 pub fn smooth_fast(
+    crop: &mut Crop,
+    n: usize,
+    radius: f32,
+    meter: &Meter<'_>,
+) -> Result<(), NodeError> {
+    smooth_level(crop, n, radius, meter)
+}
+
+/// One level of [`smooth_fast`].
+fn smooth_level(
     crop: &mut Crop,
     n: usize,
     radius: f32,
@@ -406,7 +438,7 @@ pub fn smooth_fast(
     let coarse_n = (n - FINE_ITERATIONS) / 4;
     let fine_n = n - 4 * coarse_n;
     let mut coarse = restrict(crop);
-    smooth_fast(&mut coarse, coarse_n, radius / 2.0, meter)?;
+    smooth_level(&mut coarse, coarse_n, radius / 2.0, meter)?;
     prolong(&coarse, crop);
     smooth_literal(crop, fine_n, None, meter)
 }
