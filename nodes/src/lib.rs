@@ -34,6 +34,7 @@ pub mod save_height;
 pub mod scene;
 pub mod testing;
 pub mod value;
+pub mod vanishing_point;
 
 pub use node::{
     CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec,
@@ -47,6 +48,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &vanishing_point::VanishingPoint,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

@@ -7,6 +7,9 @@
 
 use std::fmt::Write as _;
 
+use crate::node::{NodeError, param_error};
+use crate::value::{Labels, Segment};
+
 /// The class of a segment's plane (paper §2.2, Fig. 8).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PlaneClass {
@@ -39,6 +42,47 @@ pub enum ObliqueType {
 }
 
 impl PlaneClass {
+    /// Every class a user may assign, by [`PlaneClass::name`].
+    pub const USER_CHOICES: &'static [&'static str] = &[
+        "frontal",
+        "vertical_left",
+        "vertical_right",
+        "horizontal_lower",
+        "horizontal_upper",
+        "oblique_a",
+        "oblique_b",
+        "oblique_c",
+    ];
+
+    /// The class called `name` (see [`PlaneClass::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "frontal" => PlaneClass::Frontal,
+            "vertical_left" => PlaneClass::VerticalLeft,
+            "vertical_right" => PlaneClass::VerticalRight,
+            "horizontal_lower" => PlaneClass::HorizontalLower,
+            "horizontal_upper" => PlaneClass::HorizontalUpper,
+            "oblique_a" => PlaneClass::Oblique(ObliqueType::A),
+            "oblique_b" => PlaneClass::Oblique(ObliqueType::B),
+            "oblique_c" => PlaneClass::Oblique(ObliqueType::C),
+            "unclassified" => PlaneClass::Unclassified,
+            _ => return None,
+        })
+    }
+
+    /// True for the vertical classes.
+    pub fn is_vertical(self) -> bool {
+        matches!(self, PlaneClass::VerticalLeft | PlaneClass::VerticalRight)
+    }
+
+    /// True for the horizontal classes.
+    pub fn is_horizontal(self) -> bool {
+        matches!(
+            self,
+            PlaneClass::HorizontalLower | PlaneClass::HorizontalUpper
+        )
+    }
+
     /// The name used in graph files and reports.
     pub fn name(self) -> &'static str {
         match self {
@@ -72,6 +116,46 @@ pub struct Plane {
     pub contact: Option<[f64; 2]>,
     /// Depth in the touching-plane tree (0 for the main plane).
     pub depth: Option<u32>,
+    /// A user point on the main plane whose height is this plane's G₀
+    /// (non-touching and oblique planes), in pixels at the evaluated scale.
+    pub g0_point: Option<[f64; 2]>,
+    /// V′ and the ramp direction of an oblique plane.
+    pub oblique: Option<Oblique>,
+    /// The bounding trapezoid (receding planes): four corners in pixels, the
+    /// first being the corner nearest the viewer.
+    pub trapezoid: Option<[[f64; 2]; 4]>,
+    /// Pixels in the segment.
+    pub area: usize,
+}
+
+/// What the ramp of an oblique plane needs besides G₀ (paper Eqs. 6–7).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Oblique {
+    /// The plane's own vanishing point V′, in pixels at the evaluated scale.
+    pub vp: [f64; 2],
+    /// Direction of the ramp in degrees, counter-clockwise from the image's
+    /// `x` axis with `y` up (the paper's frame): heights vary along it and are
+    /// constant across it; 0 on the line through V′ across it.
+    pub direction_deg: f64,
+}
+
+impl Plane {
+    /// A plane of segment `label` called `name` with nothing known yet.
+    pub fn new(label: u32, name: &str, class: PlaneClass, reason: impl Into<String>) -> Self {
+        Self {
+            label,
+            name: name.to_string(),
+            class,
+            reason: reason.into(),
+            master: None,
+            contact: None,
+            depth: None,
+            g0_point: None,
+            oblique: None,
+            trapezoid: None,
+            area: 0,
+        }
+    }
 }
 
 /// The perspective scene of a painting.
@@ -109,6 +193,33 @@ impl Scene {
         self.planes.iter().find(|p| p.label == label)
     }
 
+    /// The horizon `l_h`: the row `y` of the horizontal line through V.
+    pub fn horizon_y(&self) -> f64 {
+        self.vanishing_point[1]
+    }
+
+    /// The vertical line `l_v` through V: its column `x`.
+    pub fn vertical_x(&self) -> f64 {
+        self.vanishing_point[0]
+    }
+
+    /// Checks that `labels` has the scene's size; the error names `port`.
+    pub fn check_labels(&self, labels: &Labels, port: &str) -> Result<(), NodeError> {
+        if labels.raster.size() == self.size {
+            return Ok(());
+        }
+        Err(NodeError::Input {
+            port: port.to_string(),
+            message: format!(
+                "is {}x{} but the scene was built on a {}x{} image; connect the labels of the same painting at the same scale",
+                labels.raster.width(),
+                labels.raster.height(),
+                self.size.0,
+                self.size.1
+            ),
+        })
+    }
+
     /// Approximate bytes held.
     pub fn byte_size(&self) -> usize {
         200 + self
@@ -132,8 +243,28 @@ impl Scene {
             let name = self.plane(main).map_or("?", |p| p.name.as_str());
             let _ = writeln!(s, "main plane: {name} (label {main})");
         }
+        let _ = writeln!(
+            s,
+            "horizon y = {vy:.1}, vertical line x = {vx:.1}{}",
+            if vx < 0.0 || vy < 0.0 || vx > self.size.0 as f64 || vy > self.size.1 as f64 {
+                " (V outside the picture)"
+            } else {
+                ""
+            }
+        );
         for p in &self.planes {
             let _ = write!(s, "  {:<24} {:<17} {}", p.name, p.class.name(), p.reason);
+            if let Some(o) = p.oblique {
+                let [x, y] = o.vp;
+                let _ = write!(
+                    s,
+                    "; V' ({x:.1}, {y:.1}), ramp direction {:.1} deg",
+                    o.direction_deg
+                );
+            }
+            if let Some([x, y]) = p.g0_point {
+                let _ = write!(s, "; G0 from the main plane at ({x:.0}, {y:.0})");
+            }
             if let Some(m) = p.master {
                 let master = self.plane(m).map_or("?", |q| q.name.as_str());
                 let _ = write!(s, "; touches {master}");
@@ -151,4 +282,30 @@ impl Scene {
         }
         s
     }
+}
+
+/// The segment `name` of `labels` for parameter `param`, or an error that
+/// lists the known segments.
+pub fn find_segment<'a>(
+    labels: &'a Labels,
+    param: &str,
+    name: &str,
+) -> Result<&'a Segment, NodeError> {
+    labels.find(name).ok_or_else(|| {
+        const SHOWN: usize = 20;
+        let mut known: Vec<&str> = labels.segments.iter().map(|s| s.name.as_str()).collect();
+        let more = known.len().saturating_sub(SHOWN);
+        known.truncate(SHOWN);
+        let mut list = known.join(", ");
+        if more > 0 {
+            let _ = write!(list, " and {more} more");
+        }
+        if list.is_empty() {
+            list = "none: the labels have no segments".to_string();
+        }
+        param_error(
+            param,
+            format!("names segment \"{name}\", which is not in the labels (known: {list})"),
+        )
+    })
 }

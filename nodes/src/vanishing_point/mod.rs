@@ -1,0 +1,398 @@
+//! `vanishing_point` (paper §2.2, SPEC §5.5): the vanishing point V of a
+//! single-point perspective, which defines the horizon `l_h` (the horizontal
+//! line through V) and the vertical line `l_v` through V.
+//!
+//! Automatic mode detects straight line segments on the lightness image
+//! ([`lines`], an LSD-style detector run on a copy reduced to a diagonal of
+//! about [`WORK_DIAGONAL_PX`] pixels, so the result hardly depends on the
+//! preview scale and a 20 MP painting costs what a 2 MP one does) and
+//! intersects them robustly ([`robust`]: seeded RANSAC over pairs, then
+//! length-weighted least squares), reporting a confidence (the inlier share of
+//! the usable segments' length). Manual mode takes a point in painting pixels.
+//! An optional `labels` input lets the user say which segments' lines count
+//! (`lines_in`: e.g. the floor and the loggia, not the figures).
+
+pub mod lines;
+pub mod robust;
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::node::{
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, ParamValue, Params, PortSpec,
+    param_error,
+};
+use crate::raster::Raster;
+use crate::scene::Scene;
+use crate::value::{Labels, PortType, Stat, Value};
+use lines::{LineSegment, detect_segments};
+use robust::{RobustSettings, VpEstimate, VpFailure, robust_vanishing_point};
+
+/// Line detection runs on a copy reduced by an integer factor to a diagonal
+/// of at most about this many pixels.
+pub const WORK_DIAGONAL_PX: f64 = 2000.0;
+/// RANSAC hypotheses.
+pub const ITERATIONS: usize = 4000;
+/// Candidate points farther than this many image diagonals from the centre are
+/// rejected: V may lie outside the picture, but a one-point perspective whose
+/// orthogonals are parallel has no usable V.
+pub const MAX_DISTANCE_DIAGONALS: f64 = 3.0;
+
+/// Settings of the automatic estimate, lengths in pixels of the input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VpSettings {
+    /// Shortest segment used, in pixels.
+    pub min_length: f64,
+    /// Inlier angle tolerance, in degrees.
+    pub inlier_deg: f64,
+    /// Segments within this many degrees of horizontal or vertical are ignored.
+    pub exclude_deg: f64,
+}
+
+/// The automatic estimate and the segments it was computed from.
+#[derive(Clone, Debug)]
+pub struct AutoVp {
+    /// The estimate, in pixels of the input.
+    pub estimate: VpEstimate,
+    /// Every segment detected (before the `lines_in` filter and the
+    /// horizontal/vertical exclusion), in pixels of the input.
+    pub segments: Vec<LineSegment>,
+    /// How many of them `lines_in` kept.
+    pub kept: usize,
+}
+
+/// Which segments' lines count: label → true (use) / false (ignore).
+pub type LineFilter = std::collections::BTreeMap<u32, bool>;
+
+/// Estimates the vanishing point of `gray` (see the module doc). With
+/// `filter`, only lines lying in (or along the outline of) segments marked
+/// true count, and lines lying only in segments marked false are dropped.
+pub fn auto_vanishing_point(
+    gray: &Raster<f32>,
+    labels: Option<(&Labels, &LineFilter)>,
+    s: &VpSettings,
+) -> Result<AutoVp, NodeError> {
+    let (w, h) = gray.size();
+    let diag = (w as f64).hypot(h as f64);
+    let factor = (diag / WORK_DIAGONAL_PX).ceil().max(1.0) as usize;
+    let work = box_reduce(gray, factor);
+    let f = factor as f64;
+    let segments: Vec<LineSegment> = detect_segments(&work, s.min_length / f)
+        .iter()
+        .map(|g| g.scaled(f))
+        .collect();
+    let kept: Vec<LineSegment> = match labels {
+        Some((l, filter)) if !filter.is_empty() => segments
+            .iter()
+            .copied()
+            .filter(|g| line_allowed(g, l, filter))
+            .collect(),
+        _ => segments.clone(),
+    };
+    let settings = RobustSettings {
+        inlier_deg: s.inlier_deg,
+        exclude_deg: s.exclude_deg,
+        min_length: s.min_length,
+        max_distance: MAX_DISTANCE_DIAGONALS * diag,
+        centre: [w as f64 / 2.0, h as f64 / 2.0],
+        iterations: ITERATIONS,
+    };
+    let estimate = robust_vanishing_point(&kept, &settings).map_err(|e| match e {
+        VpFailure::TooFewSegments { usable } => NodeError::Invalid(format!(
+            "found {usable} usable straight line segment(s) ({} detected, {} kept by \
+             `lines_in`, those within `exclude_deg` of horizontal or vertical or shorter \
+             than `min_length_frac` do not count); at least 2 are needed: set `mode` to \
+             \"manual\" and give `point`, or lower `min_length_frac`",
+            segments.len(),
+            kept.len()
+        )),
+        VpFailure::NoIntersection => NodeError::Invalid(format!(
+            "the {} usable line segments do not converge within {MAX_DISTANCE_DIAGONALS} \
+             image diagonals of the centre; set `mode` to \"manual\" and give `point`",
+            kept.len()
+        )),
+    })?;
+    Ok(AutoVp {
+        estimate,
+        kept: kept.len(),
+        segments,
+    })
+}
+
+/// Whether segment `g` passes the `lines_in` filter: at least half of nine
+/// samples along it must be allowed, a sample being allowed when one of the
+/// labels at it and 2 px to either side is marked true (or none is marked
+/// true at all) and not all of them are marked false.
+fn line_allowed(g: &LineSegment, labels: &Labels, filter: &LineFilter) -> bool {
+    let any_true = filter.values().any(|&v| v);
+    let [nx, ny] = {
+        let d = g.dir();
+        [-d[1], d[0]]
+    };
+    let mut allowed = 0;
+    const N: usize = 9;
+    for k in 0..N {
+        let t = (k as f64 + 0.5) / N as f64;
+        let p = [
+            g.a[0] + t * (g.b[0] - g.a[0]),
+            g.a[1] + t * (g.b[1] - g.a[1]),
+        ];
+        let mut yes = false;
+        let mut all_no = true;
+        for off in [-2.0, 0.0, 2.0] {
+            let (x, y) = (p[0] + off * nx, p[1] + off * ny);
+            let l = labels
+                .raster
+                .get(x.floor() as isize, y.floor() as isize)
+                .copied()
+                .unwrap_or(0);
+            match filter.get(&l) {
+                Some(true) => {
+                    yes = true;
+                    all_no = false;
+                }
+                Some(false) => {}
+                None => all_no = false,
+            }
+        }
+        if (yes || !any_true) && !all_no {
+            allowed += 1;
+        }
+    }
+    2 * allowed >= N
+}
+
+/// Mean over `f × f` blocks (partial blocks at the right and bottom edges
+/// average what they have). Non-finite pixels count as 0.
+pub fn box_reduce(src: &Raster<f32>, f: usize) -> Raster<f32> {
+    if f <= 1 {
+        return src.clone();
+    }
+    let (w, h) = src.size();
+    let (ow, oh) = (w.div_ceil(f), h.div_ceil(f));
+    let mut out = Raster::filled(ow, oh, 0f32);
+    out.par_rows_mut().for_each(|(oy, row)| {
+        let mut acc = vec![0f32; ow];
+        let y1 = ((oy + 1) * f).min(h);
+        for y in oy * f..y1 {
+            for (x, &v) in src.row(y).iter().enumerate() {
+                acc[x / f] += if v.is_finite() { v } else { 0.0 };
+            }
+        }
+        let rows = (y1 - oy * f) as f32;
+        for (ox, (o, a)) in row.iter_mut().zip(&acc).enumerate() {
+            let cols = (((ox + 1) * f).min(w) - ox * f) as f32;
+            *o = a / (rows * cols);
+        }
+    });
+    out
+}
+
+/// The `vanishing_point` node.
+pub struct VanishingPoint;
+
+const INPUTS: &[PortSpec] = &[
+    PortSpec::new(
+        "gray",
+        PortType::Gray,
+        "lightness L*/100 of the painting (lines are detected on it)",
+    ),
+    PortSpec::optional(
+        "labels",
+        PortType::Labels,
+        "segments, for `lines_in` (which segments' lines count) and the scene's size check",
+    ),
+];
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "scene",
+    PortType::Scene,
+    "the vanishing point with its confidence (horizon and vertical line through it)",
+)];
+const BOOL: ParamKind = ParamKind::Bool { default: true };
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "mode",
+        kind: ParamKind::Choice {
+            default: "auto",
+            choices: &["auto", "manual"],
+        },
+        doc: "auto: from straight line segments (RANSAC); manual: `point`",
+    },
+    ParamSpec {
+        name: "point",
+        kind: ParamKind::Point { default: [0.0, 0.0] },
+        doc: "the vanishing point in manual mode, in painting pixels (may lie outside the picture)",
+    },
+    ParamSpec {
+        name: "min_length_frac",
+        kind: ParamKind::Float {
+            default: 0.015,
+            min: 0.001,
+            max: 0.5,
+            unit: "frac of diagonal",
+        },
+        doc: "shortest line segment used by the automatic estimate",
+    },
+    ParamSpec {
+        name: "inlier_deg",
+        kind: ParamKind::Float {
+            default: 1.5,
+            min: 0.05,
+            max: 10.0,
+            unit: "deg",
+        },
+        doc: "a segment supports V when it points at V within this angle",
+    },
+    ParamSpec {
+        name: "exclude_deg",
+        kind: ParamKind::Float {
+            default: 4.0,
+            min: 0.0,
+            max: 30.0,
+            unit: "deg",
+        },
+        doc: "segments this close to horizontal or vertical are ignored (in one-point perspective they do not converge on V)",
+    },
+    ParamSpec {
+        name: "lines_in",
+        kind: ParamKind::Map { value: &BOOL },
+        doc: "segment → true: only lines in or along the segments marked true count; false: lines lying only in that segment are ignored (needs `labels`)",
+    },
+];
+
+impl Node for VanishingPoint {
+    fn kind(&self) -> &'static str {
+        "vanishing_point"
+    }
+    fn label(&self) -> &'static str {
+        "Vanishing point"
+    }
+    fn category(&self) -> &'static str {
+        "Scene"
+    }
+    fn doc(&self) -> &'static str {
+        "The vanishing point V of the single-point perspective (paper §2.2), defining the \
+         horizon and the vertical line through V: estimated from straight line segments \
+         (LSD-style detector, seeded RANSAC and weighted least squares, with a confidence) \
+         or given by hand."
+    }
+    fn inputs(&self) -> &'static [PortSpec] {
+        INPUTS
+    }
+    fn outputs(&self) -> &'static [PortSpec] {
+        OUTPUTS
+    }
+    fn params(&self) -> &'static [ParamSpec] {
+        PARAMS
+    }
+    fn eval(
+        &self,
+        inputs: &Inputs<'_>,
+        params: &Params<'_>,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Outputs, NodeError> {
+        let gray = inputs.gray("gray")?;
+        let labels = inputs.labels_opt("labels")?;
+        let size = gray.size();
+        if let Some(l) = labels
+            && l.raster.size() != size
+        {
+            return Err(NodeError::Input {
+                port: "labels".into(),
+                message: format!(
+                    "is {}x{} but `gray` is {}x{}; both must come from the same painting",
+                    l.raster.width(),
+                    l.raster.height(),
+                    size.0,
+                    size.1
+                ),
+            });
+        }
+        let filter = resolve_filter(params.map("lines_in")?, labels)?;
+        let diag = (size.0 as f64).hypot(size.1 as f64);
+        let mut stats = Vec::new();
+        let scene = if params.text("mode")? == "manual" {
+            let [x, y] = params.point("point")?;
+            let mut scene = Scene::new(size, [x * ctx.scale, y * ctx.scale], 1.0);
+            scene
+                .notes
+                .push(format!("vanishing point set by hand at ({x}, {y}) painting px"));
+            scene
+        } else {
+            ctx.progress(0.0)?;
+            let s = VpSettings {
+                min_length: params.float("min_length_frac")? * diag,
+                inlier_deg: params.float("inlier_deg")?,
+                exclude_deg: params.float("exclude_deg")?,
+            };
+            let found = auto_vanishing_point(gray, labels.map(|l| (l.as_ref(), &filter)), &s)?;
+            let e = &found.estimate;
+            stats.push(("segments", Stat::Int(found.segments.len() as i64)));
+            stats.push(("usable", Stat::Int(e.usable as i64)));
+            stats.push(("inliers", Stat::Int(e.inliers as i64)));
+            stats.push(("rms_deg", Stat::Float(e.rms_deg)));
+            let mut scene = Scene::new(size, e.point, e.confidence);
+            scene.notes.push(format!(
+                "vanishing point estimated from {} of {} usable line segments ({} detected), \
+                 RMS angle {:.2} deg",
+                e.inliers,
+                e.usable,
+                found.segments.len(),
+                e.rms_deg
+            ));
+            scene
+        };
+        let mut scene = scene;
+        let [vx, vy] = scene.vanishing_point;
+        if vx < 0.0 || vy < 0.0 || vx > size.0 as f64 || vy > size.1 as f64 {
+            scene.notes.push(
+                "the vanishing point lies outside the picture (legal: the horizon or the \
+                 vertical line may miss the image)"
+                    .to_string(),
+            );
+        }
+        Ok(finish(scene, stats))
+    }
+}
+
+fn finish(scene: Scene, stats: Vec<(&str, Stat)>) -> Outputs {
+    let report = scene.report();
+    let confidence = scene.confidence;
+    let [vx, vy] = scene.vanishing_point;
+    let mut out = Outputs::new(vec![Value::Scene(Arc::new(scene))])
+        .with_stat("vp_x", Stat::Float(vx))
+        .with_stat("vp_y", Stat::Float(vy))
+        .with_stat("confidence", Stat::Float(confidence))
+        .with_stat("report", Stat::Text(report));
+    for (k, v) in stats {
+        out = out.with_stat(k, v);
+    }
+    out
+}
+
+/// Resolves `lines_in` against the labels; an unknown segment or a filter
+/// without labels is an error naming it.
+fn resolve_filter(
+    map: &std::collections::BTreeMap<String, ParamValue>,
+    labels: Option<&Arc<Labels>>,
+) -> Result<LineFilter, NodeError> {
+    let mut out = LineFilter::new();
+    if map.is_empty() {
+        return Ok(out);
+    }
+    let Some(labels) = labels else {
+        return Err(param_error(
+            "lines_in",
+            "names segments but the `labels` input is not connected",
+        ));
+    };
+    for (name, v) in map {
+        let seg = crate::scene::find_segment(labels, "lines_in", name)?;
+        out.insert(seg.label, matches!(v, ParamValue::Bool(true)));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests;
