@@ -22,12 +22,14 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod classify_planes;
 pub mod detail;
 pub mod export_stl;
 pub mod lab_lightness;
 pub mod load_image;
 pub mod load_labels;
 pub mod node;
+pub mod plane_geometry;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
@@ -49,6 +51,7 @@ pub const ALL: &[&dyn Node] = &[
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
     &vanishing_point::VanishingPoint,
+    &classify_planes::ClassifyPlanes,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

@@ -326,22 +326,37 @@ impl Node for VanishingPoint {
                 inlier_deg: params.float("inlier_deg")?,
                 exclude_deg: params.float("exclude_deg")?,
             };
-            let found = auto_vanishing_point(gray, labels.map(|l| (l.as_ref(), &filter)), &s)?;
-            let e = &found.estimate;
-            stats.push(("segments", Stat::Int(found.segments.len() as i64)));
-            stats.push(("usable", Stat::Int(e.usable as i64)));
-            stats.push(("inliers", Stat::Int(e.inliers as i64)));
-            stats.push(("rms_deg", Stat::Float(e.rms_deg)));
-            let mut scene = Scene::new(size, e.point, e.confidence);
-            scene.notes.push(format!(
-                "vanishing point estimated from {} of {} usable line segments ({} detected), \
-                 RMS angle {:.2} deg",
-                e.inliers,
-                e.usable,
-                found.segments.len(),
-                e.rms_deg
-            ));
-            scene
+            match auto_vanishing_point(gray, labels.map(|l| (l.as_ref(), &filter)), &s) {
+                Ok(found) => {
+                    let e = &found.estimate;
+                    stats.push(("segments", Stat::Int(found.segments.len() as i64)));
+                    stats.push(("usable", Stat::Int(e.usable as i64)));
+                    stats.push(("inliers", Stat::Int(e.inliers as i64)));
+                    stats.push(("rms_deg", Stat::Float(e.rms_deg)));
+                    let mut scene = Scene::new(size, e.point, e.confidence);
+                    scene.notes.push(format!(
+                        "vanishing point estimated from {} of {} usable line segments ({} \
+                         detected), RMS angle {:.2} deg",
+                        e.inliers,
+                        e.usable,
+                        found.segments.len(),
+                        e.rms_deg
+                    ));
+                    scene
+                }
+                // No estimate: the centre with confidence 0, so the graph still
+                // evaluates and the report says what to do.
+                Err(NodeError::Invalid(why)) => {
+                    let mut scene =
+                        Scene::new(size, [size.0 as f64 / 2.0, size.1 as f64 / 2.0], 0.0);
+                    scene.notes.push(format!(
+                        "no vanishing point could be estimated, so V is the image centre \
+                         (confidence 0): {why}"
+                    ));
+                    scene
+                }
+                Err(e) => return Err(e),
+            }
         };
         let mut scene = scene;
         let [vx, vy] = scene.vanishing_point;

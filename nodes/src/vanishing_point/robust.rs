@@ -188,7 +188,7 @@ pub fn robust_vanishing_point(
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let mut best: Option<([f64; 2], f64)> = None;
     let pairs = lines.len() * (lines.len() - 1) / 2;
-    let mut consider = |v: [f64; 2], best: &mut Option<([f64; 2], f64)>| {
+    let consider = |v: [f64; 2], best: &mut Option<([f64; 2], f64)>| {
         if near(v) {
             let sc = score(&lines, v, tol);
             if best.is_none_or(|(_, b)| sc > b) {

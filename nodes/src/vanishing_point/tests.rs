@@ -102,9 +102,11 @@ fn manual_point_is_scaled_and_may_lie_outside() {
 
 #[test]
 fn a_featureless_image_asks_for_a_manual_point() {
-    let e = eval(Raster::filled(100, 80, 0.5), None, &[], 1.0).unwrap_err();
-    let m = e.to_string();
-    assert!(m.contains("found 0 usable") && m.contains("manual"), "{m}");
+    let out = eval(Raster::filled(100, 80, 0.5), None, &[], 1.0).unwrap();
+    let s = scene_of(&out);
+    assert_eq!((s.vanishing_point, s.confidence), ([50.0, 40.0], 0.0));
+    let r = s.report();
+    assert!(r.contains("found 0 usable") && r.contains("manual") && r.contains("confidence 0"), "{r}");
 }
 
 #[test]
