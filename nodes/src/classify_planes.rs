@@ -371,38 +371,8 @@ impl Node for ClassifyPlanes {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::raster::Raster;
 
-    /// A hand-made room, 40×30, V at (20, 10): floor below, two walls
-    /// meeting the horizon, a back wall in the middle, a ceiling strip
-    /// above, a figure on the floor and a cloud off both lines.
-    ///
-    /// Labels: 1 floor, 2 left wall, 3 right wall, 4 back wall, 5 ceiling,
-    /// 6 figure, 7 cloud.
-    fn room() -> Labels {
-        Labels::from_raster(Raster::from_fn(40, 30, |x, y| {
-            let (x, y) = (x as i32, y as i32);
-            if (24..28).contains(&x) && (16..24).contains(&y) {
-                6
-            } else if (2..5).contains(&x) && (1..3).contains(&y) {
-                7
-            } else if (14..26).contains(&x) && (6..14).contains(&y) {
-                4
-            } else if y < 6 && (8..32).contains(&x) {
-                5
-            } else if y >= 14 && (x - 20).abs() * 8 <= (y - 10) * 12 + 12 {
-                1
-            } else if x < 20 {
-                2
-            } else {
-                3
-            }
-        }))
-    }
-
-    fn scene() -> Scene {
-        Scene::new((40, 30), [20.0, 10.0], 0.9)
-    }
+    use crate::scene_fixtures::{room, scene};
 
     fn class_of(s: &Scene, label: u32) -> PlaneClass {
         s.plane(label).unwrap().class

@@ -29,11 +29,14 @@ pub mod lab_lightness;
 pub mod load_image;
 pub mod load_labels;
 pub mod node;
+pub mod plane_tree;
 pub mod plane_geometry;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+#[cfg(test)]
+mod scene_fixtures;
 pub mod testing;
 pub mod value;
 pub mod vanishing_point;
@@ -52,6 +55,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_labels::LoadLabels,
     &vanishing_point::VanishingPoint,
     &classify_planes::ClassifyPlanes,
+    &plane_tree::PlaneTree,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

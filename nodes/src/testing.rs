@@ -13,7 +13,7 @@ use crate::node::{
     CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, Params, SourceFile,
 };
 use crate::raster::Raster;
-use crate::scene::Scene;
+use crate::scene::{Plane, PlaneClass, Scene};
 use crate::value::{FileBlob, Labels, Mesh, PortType, RgbImage, Value};
 
 /// Side of the tiny rasters.
@@ -37,7 +37,7 @@ pub fn tiny_value(ty: PortType) -> Value {
             (2..6).contains(&x) && (2..6).contains(&y)
         }))),
         PortType::Normals => Value::Normals(Arc::new(Raster::filled(n, n, [0.0, 0.0, 1.0]))),
-        PortType::Scene => Value::Scene(Arc::new(Scene::new((n, n), [4.0, 2.0], 1.0))),
+        PortType::Scene => Value::Scene(Arc::new(tiny_scene())),
         PortType::Light => Value::Light([0.0, 0.0, 1.0]),
         PortType::Mesh => Value::Mesh(Arc::new(Mesh {
             vertices: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
@@ -50,6 +50,21 @@ pub fn tiny_value(ty: PortType) -> Value {
             summary: "tiny".into(),
         })),
     }
+}
+
+/// The complete scene of [`tiny_labels`]: V at (4, 2), segment 1 the floor
+/// (main plane), segment 2 a frontal square resting on it by its lowest row.
+pub fn tiny_scene() -> Scene {
+    let mut s = Scene::new((TINY, TINY), [4.0, 2.0], 1.0);
+    let mut floor = Plane::new(1, "segment_1", PlaneClass::HorizontalLower, "tiny floor");
+    floor.depth = Some(0);
+    let mut square = Plane::new(2, "segment_2", PlaneClass::Frontal, "tiny square");
+    square.master = Some(1);
+    square.contact = Some([4.0, 4.5]);
+    square.depth = Some(1);
+    s.planes = vec![floor, square];
+    s.main_plane = Some(1);
+    s
 }
 
 /// Two segments: a floor (bottom half) and a square standing on it.
