@@ -31,6 +31,7 @@ pub mod load_labels;
 pub mod node;
 pub mod plane_tree;
 pub mod plane_geometry;
+pub mod plane_gradients;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
@@ -56,6 +57,7 @@ pub const ALL: &[&dyn Node] = &[
     &vanishing_point::VanishingPoint,
     &classify_planes::ClassifyPlanes,
     &plane_tree::PlaneTree,
+    &plane_gradients::PlaneGradients,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
