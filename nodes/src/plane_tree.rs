@@ -35,7 +35,7 @@ use crate::node::{
     param_error,
 };
 use crate::plane_geometry::{Adjacency, SegmentGeometry, segment_geometry};
-use crate::scene::{Plane, PlaneClass, Scene, find_segment};
+use crate::scene::{PlaneClass, Scene, find_segment};
 use crate::value::{Labels, PortType, Stat, Value};
 
 /// The user's annotations for [`plane_tree`], resolved to labels, points in

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::classify_planes::{ClassifyInput, classify_planes};
+use crate::scene::Plane;
 use crate::scene_fixtures::{V, label::*, room, scene};
 
 /// The room classified with the back wall and the figure frontal.

@@ -69,9 +69,15 @@ pub const MIN_ASPECT: f64 = 4.0;
 pub const BLUR_SIGMA: f32 = 0.8;
 /// Least fraction of its rectangle a region must fill.
 pub const MIN_DENSITY: f64 = 0.6;
-/// Gradient magnitudes below this (gray in [0, 1]) are noise: LSD's bound
-/// q / sin τ with a quantisation error q of 2 levels in 255.
-pub const MIN_GRADIENT: f32 = 2.0 / 255.0 / 0.382_683_43;
+/// The gradient threshold adapts to the image: the median gradient
+/// magnitude (texture and noise), clamped to
+/// [[`MIN_GRADIENT`], [`MAX_GRADIENT`]]. Clean renderings with faint
+/// edges (tiles of a few percent) get the low end; paintings, whose brush
+/// texture and JPEG noise put the median far higher, get LSD's bound q / sin τ
+/// for a quantisation error q of 2 levels in 255.
+pub const MAX_GRADIENT: f32 = 2.0 / 255.0 / 0.382_683_43;
+/// The lowest gradient threshold (a quarter of LSD's bound).
+pub const MIN_GRADIENT: f32 = 0.5 / 255.0 / 0.382_683_43;
 
 /// Detects straight segments in `gray` (values nominally in [0, 1]).
 /// Segments shorter than `min_length` pixels are dropped. Deterministic:
@@ -98,12 +104,18 @@ pub fn detect_segments(gray: &Raster<f32>, min_length: f64) -> Vec<LineSegment> 
                 let gx = (b + d - a - c) * 0.5;
                 let gy = (c + d - a - b) * 0.5;
                 let m = (gx * gx + gy * gy).sqrt();
-                if m.is_finite() && m > MIN_GRADIENT {
+                if m.is_finite() {
                     mrow[x] = m;
                     arow[x] = gy.atan2(gx);
                 }
             }
         });
+    let threshold = median_of_sample(&mag).clamp(MIN_GRADIENT, MAX_GRADIENT);
+    mag.par_iter_mut().for_each(|m| {
+        if *m <= threshold {
+            *m = 0.0;
+        }
+    });
     let order = pseudo_sorted(&mag);
     let mut used = vec![false; gw * gh];
     for (i, &m) in mag.iter().enumerate() {
@@ -128,6 +140,16 @@ pub fn detect_segments(gray: &Raster<f32>, min_length: f64) -> Vec<LineSegment> 
         }
     }
     out
+}
+
+/// The median of every 7th value (enough for a threshold, and cheap).
+fn median_of_sample(v: &[f32]) -> f32 {
+    let mut s: Vec<f32> = v.iter().step_by(7).copied().collect();
+    if s.is_empty() {
+        return 0.0;
+    }
+    let mid = s.len() / 2;
+    *s.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
 /// Separable Gaussian blur with σ = [`BLUR_SIGMA`] (LSD's anti-aliasing
@@ -241,48 +263,51 @@ fn grow(seed: u32, w: usize, h: usize, ang: &[f32], used: &mut [bool], region: &
     }
 }
 
-/// The segment along the principal axis of a region (weights: gradient
-/// magnitude), or `None` when the region is too wide or too sparse.
-fn fit_rectangle(region: &[u32], w: usize, mag: &[f32]) -> Option<LineSegment> {
-    let pt = |p: u32| {
-        let p = p as usize;
-        // The gradient at block (x, y) sits at (x + 1, y + 1).
-        ((p % w) as f64 + 1.0, (p / w) as f64 + 1.0)
-    };
+/// Weighted centroid and unit principal axis of `(x, y, weight)` points.
+fn principal_axis(pts: &[(f64, f64, f64)]) -> Option<(f64, f64, f64, f64)> {
     let (mut sw, mut cx, mut cy) = (0f64, 0f64, 0f64);
-    for &p in region {
-        let m = f64::from(mag[p as usize]);
-        let (x, y) = pt(p);
+    for &(x, y, m) in pts {
         sw += m;
         cx += m * x;
         cy += m * y;
     }
-    if sw <= 0.0 {
+    if !(sw > 0.0) {
         return None;
     }
     cx /= sw;
     cy /= sw;
     let (mut ixx, mut iyy, mut ixy) = (0f64, 0f64, 0f64);
-    for &p in region {
-        let m = f64::from(mag[p as usize]);
-        let (x, y) = pt(p);
+    for &(x, y, m) in pts {
         let (dx, dy) = (x - cx, y - cy);
         ixx += m * dx * dx;
         iyy += m * dy * dy;
         ixy += m * dx * dy;
     }
-    // Principal axis: the eigenvector of the larger eigenvalue.
+    // The eigenvector of the larger eigenvalue.
     let theta = 0.5 * (2.0 * ixy).atan2(ixx - iyy);
-    let (ux, uy) = (theta.cos(), theta.sin());
-    // Across the axis, the central 90 % of the gradient mass is the line;
-    // the tails are texture the growing leaked into, and are dropped.
-    let mut across: Vec<(f64, f64)> = region
+    Some((cx, cy, theta.cos(), theta.sin()))
+}
+
+/// The segment along the principal axis of a region (weights: gradient
+/// magnitude), or `None` when the region is too wide or too sparse.
+fn fit_rectangle(region: &[u32], w: usize, mag: &[f32]) -> Option<LineSegment> {
+    // Points: the gradient at block (x, y) sits at (x + 1, y + 1).
+    let pts: Vec<(f64, f64, f64)> = region
         .iter()
         .map(|&p| {
-            let (x, y) = pt(p);
-            (-(x - cx) * uy + (y - cy) * ux, f64::from(mag[p as usize]))
+            let p = p as usize;
+            ((p % w) as f64 + 1.0, (p / w) as f64 + 1.0, f64::from(mag[p]))
         })
         .collect();
+    let (cx, cy, ux, uy) = principal_axis(&pts)?;
+    // Across the axis, the central 90 % of the gradient mass is the line;
+    // the tails are texture the growing leaked into (or the start of the
+    // other edge at a corner), and are dropped before the axis is refitted.
+    let mut across: Vec<(f64, f64)> = pts
+        .iter()
+        .map(|&(x, y, m)| (-(x - cx) * uy + (y - cy) * ux, m))
+        .collect();
+    let sw: f64 = across.iter().map(|a| a.1).sum();
     across.sort_by(|a, b| a.0.total_cmp(&b.0));
     let quantile = |q: f64| {
         let mut acc = 0.0;
@@ -294,26 +319,43 @@ fn fit_rectangle(region: &[u32], w: usize, mag: &[f32]) -> Option<LineSegment> {
         }
         across.last().map_or(0.0, |a| a.0)
     };
-    let (wmin, wmax) = (quantile(0.05), quantile(0.95));
-    let (mut lmin, mut lmax, mut kept) = (f64::MAX, f64::MIN, 0usize);
-    for &p in region {
-        let (x, y) = pt(p);
+    let (t0, t1) = (quantile(0.05) - 1e-9, quantile(0.95) + 1e-9);
+    let core: Vec<(f64, f64, f64)> = pts
+        .iter()
+        .copied()
+        .filter(|&(x, y, _)| {
+            let t = -(x - cx) * uy + (y - cy) * ux;
+            t >= t0 && t <= t1
+        })
+        .collect();
+    let (cx, cy, ux, uy) = principal_axis(&core)?;
+    // The direction from the middle 70 % of the length only: the ends are
+    // where a region reaches into a corner and leans towards the other edge.
+    let along = |&(x, y, _): &(f64, f64, f64)| (x - cx) * ux + (y - cy) * uy;
+    let (a0, a1) = core
+        .iter()
+        .map(along)
+        .fold((f64::MAX, f64::MIN), |(lo, hi), l| (lo.min(l), hi.max(l)));
+    let (m0, m1) = (a0 + 0.15 * (a1 - a0), a1 - 0.15 * (a1 - a0));
+    let middle: Vec<(f64, f64, f64)> = core
+        .iter()
+        .copied()
+        .filter(|p| (m0..=m1).contains(&along(p)))
+        .collect();
+    let (cx, cy, ux, uy) = principal_axis(&middle).unwrap_or((cx, cy, ux, uy));
+    let (mut lmin, mut lmax, mut wmin, mut wmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y, _) in &core {
         let (dx, dy) = (x - cx, y - cy);
-        let t = -dx * uy + dy * ux;
-        if t < wmin - 1e-9 || t > wmax + 1e-9 {
-            continue;
-        }
         let l = dx * ux + dy * uy;
+        let t = -dx * uy + dy * ux;
         lmin = lmin.min(l);
         lmax = lmax.max(l);
-        kept += 1;
-    }
-    if kept == 0 {
-        return None;
+        wmin = wmin.min(t);
+        wmax = wmax.max(t);
     }
     let length = lmax - lmin + 1.0;
     let width = wmax - wmin + 1.0;
-    let density = kept as f64 / (length * width);
+    let density = core.len() as f64 / (length * width);
     if length < MIN_ASPECT * width || density < MIN_DENSITY {
         return None;
     }
@@ -374,13 +416,23 @@ mod tests {
     }
 
     #[test]
-    fn a_circle_gives_no_long_segment() {
+    fn a_circle_gives_only_short_chords() {
+        // Region growing follows the outline for at most the arc over which
+        // the orientation turns by 2τ (45°): at r = 70 px a chord of at most
+        // 2 r sin 22.5° = 54 px, plus the blur's spread.
         let img = Raster::from_fn(200, 200, |x, y| {
-            let r = (x as f32 - 100.0).hypot(y as f32 - 100.0);
+            let r = (x as f32 + 0.5 - 100.0).hypot(y as f32 + 0.5 - 100.0);
             if r < 70.0 { 0.9 } else { 0.1 }
         });
-        let segs = detect_segments(&img, 40.0);
-        assert!(segs.is_empty(), "{segs:?}");
+        let segs = detect_segments(&img, 20.0);
+        let chord = 2.0 * 70.0 * (std::f64::consts::PI / 8.0).sin();
+        for s in &segs {
+            assert!(s.length() < chord + 4.0, "{s:?}");
+            for e in [s.a, s.b] {
+                let r = (e[0] - 100.0).hypot(e[1] - 100.0);
+                assert!((r - 70.0).abs() < 4.0, "end {e:?} {r} from the centre");
+            }
+        }
     }
 
     #[test]

@@ -9,9 +9,17 @@
 //! out before anything else. Hypotheses are intersections of two segments
 //! drawn with probability proportional to their length by a fixed-seed
 //! generator, so the result is the same on every run; the best one (largest
-//! inlier length) is refined by minimising Σ Lᵢ (nᵢ·V − cᵢ)² over its inliers
+//! inlier length) is refined by minimising Σ Lᵢ² (nᵢ·V − cᵢ)² over its inliers
 //! (nᵢ the unit normal of segment i, Lᵢ its length), re-selecting the inliers
-//! each time.
+//! each time. A segment's direction is known to about one pixel over its
+//! length, so a short segment is an inlier within `max(tolerance, 1 px / L)`.
+//!
+//! Weights: hypotheses are scored by inlier length, so that one long
+//! spurious edge (a figure's silhouette) cannot outvote a floor full of tile
+//! edges; the refinement weights by the squared length, since short pieces
+//! are also biased (near a corner the blurred gradient turns and tilts them
+//! towards the other edge), and a dozen of them would otherwise pull V off a
+//! long wall edge.
 
 use super::lines::LineSegment;
 
@@ -101,6 +109,11 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
         .collect()
 }
 
+/// Whether `l` supports `v` at base tolerance `tol` (a sine).
+fn supports(l: &Line, v: [f64; 2], tol: f64) -> bool {
+    sin_to(l, v) < tol.max(1.0 / l.len)
+}
+
 /// |sin| of the angle between `l` and the direction from its midpoint to `v`.
 fn sin_to(l: &Line, v: [f64; 2]) -> f64 {
     let (dx, dy) = (v[0] - l.mid[0], v[1] - l.mid[1]);
@@ -131,23 +144,24 @@ fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
 fn score(lines: &[Line], v: [f64; 2], tol: f64) -> f64 {
     lines
         .iter()
-        .filter(|l| sin_to(l, v) < tol)
+        .filter(|l| supports(l, v, tol))
         .map(|l| l.len)
         .sum()
 }
 
-/// Length-weighted least-squares intersection of `lines`; `None` when they
+/// Squared-length-weighted least-squares intersection of `lines`; `None` when they
 /// are (nearly) parallel.
 fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
     let (mut a, mut b, mut c, mut r0, mut r1) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for l in lines {
         let [nx, ny] = l.normal;
         let k = dot(l.normal, l.mid);
-        a += l.len * nx * nx;
-        b += l.len * nx * ny;
-        c += l.len * ny * ny;
-        r0 += l.len * nx * k;
-        r1 += l.len * ny * k;
+        let w = l.len * l.len;
+        a += w * nx * nx;
+        b += w * nx * ny;
+        c += w * ny * ny;
+        r0 += w * nx * k;
+        r1 += w * ny * k;
     }
     let det = a * c - b * b;
     let scale = (a + c) * (a + c);
@@ -220,7 +234,7 @@ pub fn robust_vanishing_point(
     };
     // Refine: least squares over the inliers, re-selected each round.
     for _ in 0..10 {
-        let inl: Vec<&Line> = lines.iter().filter(|l| sin_to(l, v) < tol).collect();
+        let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol)).collect();
         match least_squares(&inl) {
             Some(nv) if near(nv) => {
                 let moved = (nv[0] - v[0]).hypot(nv[1] - v[1]);
@@ -232,7 +246,7 @@ pub fn robust_vanishing_point(
             _ => break,
         }
     }
-    let inl: Vec<&Line> = lines.iter().filter(|l| sin_to(l, v) < tol).collect();
+    let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol)).collect();
     let inlier_len: f64 = inl.iter().map(|l| l.len).sum();
     let sq: f64 = inl
         .iter()
