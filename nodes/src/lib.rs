@@ -12,16 +12,22 @@
 //!   [`NodeError`].
 //! - [`value`]: the closed [`Value`] enum and [`PortType`]; [`raster`]: the
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
-//! - [`resample`]: preview-scale resampling shared by the source nodes.
+//! - [`resample`]: preview-scale resampling shared by the source nodes;
+//!   [`check`]: input checks shared by nodes (matching sizes);
+//!   [`plane_geometry`]: per-segment geometry seen from the vanishing point,
+//!   shared by the scene nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
-//!   [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`vanishing_point`],
+//!   [`classify_planes`], [`plane_tree`], [`plane_gradients`], [`detail`],
+//!   [`blend`], [`save_height`], [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod blend;
+pub mod check;
 pub mod classify_planes;
 pub mod detail;
 pub mod export_stl;
@@ -59,6 +65,7 @@ pub const ALL: &[&dyn Node] = &[
     &plane_tree::PlaneTree,
     &plane_gradients::PlaneGradients,
     &detail::Detail,
+    &blend::Blend,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
 ];
