@@ -10,8 +10,8 @@ use rilievo_nodes::lab_lightness::lab_lightness;
 use rilievo_nodes::plane_gradients::plane_gradients;
 use rilievo_nodes::plane_tree::{TreeInput, plane_tree};
 use rilievo_nodes::scene::{PlaneClass, Scene};
-use rilievo_nodes::vanishing_point::{VpSettings, auto_vanishing_point};
 use rilievo_nodes::value::{Labels, RgbImage, Segment};
+use rilievo_nodes::vanishing_point::{VpSettings, auto_vanishing_point};
 use rilievo_nodes::{CancelToken, EvalCtx, Limits, Raster};
 use rilievo_synth::{Layers, RoomConfig, RoomScene};
 
@@ -39,7 +39,10 @@ fn input(w: usize, h: usize) -> Input {
         segments: p
             .segments
             .iter()
-            .map(|s| Segment { label: s.label, name: s.name.clone() })
+            .map(|s| Segment {
+                label: s.label,
+                name: s.name.clone(),
+            })
             .collect(),
     };
     let mut classes = ClassifyInput::default();
@@ -48,13 +51,21 @@ fn input(w: usize, h: usize) -> Input {
             classes.classes.insert(s.label, PlaneClass::Frontal);
         }
     }
-    Input { gray, labels, classes }
+    Input {
+        gray,
+        labels,
+        classes,
+    }
 }
 
 fn chain(i: &Input) -> Raster<f32> {
     let (w, h) = i.gray.size();
     let diag = (w as f64).hypot(h as f64);
-    let s = VpSettings { min_length: 0.015 * diag, inlier_deg: 1.5, exclude_deg: 4.0 };
+    let s = VpSettings {
+        min_length: 0.015 * diag,
+        inlier_deg: 1.5,
+        exclude_deg: 4.0,
+    };
     let vp = auto_vanishing_point(&i.gray, None, &s).unwrap();
     let scene = Scene::new((w, h), vp.estimate.point, vp.estimate.confidence);
     let scene = classify_planes(&scene, &i.labels, &i.classes).unwrap();
@@ -75,15 +86,27 @@ fn bench_scene(c: &mut Criterion) {
     let (w, h) = (5472, 3648);
     let i = input(w, h);
     let diag = (w as f64).hypot(h as f64);
-    let s = VpSettings { min_length: 0.015 * diag, inlier_deg: 1.5, exclude_deg: 4.0 };
-    g.bench_function("vanishing_point", |b| b.iter(|| auto_vanishing_point(&i.gray, None, &s).unwrap()));
+    let s = VpSettings {
+        min_length: 0.015 * diag,
+        inlier_deg: 1.5,
+        exclude_deg: 4.0,
+    };
+    g.bench_function("vanishing_point", |b| {
+        b.iter(|| auto_vanishing_point(&i.gray, None, &s).unwrap())
+    });
     let vp = auto_vanishing_point(&i.gray, None, &s).unwrap();
     let scene = Scene::new((w, h), vp.estimate.point, vp.estimate.confidence);
-    g.bench_function("classify_planes", |b| b.iter(|| classify_planes(&scene, &i.labels, &i.classes).unwrap()));
+    g.bench_function("classify_planes", |b| {
+        b.iter(|| classify_planes(&scene, &i.labels, &i.classes).unwrap())
+    });
     let scene = classify_planes(&scene, &i.labels, &i.classes).unwrap();
-    g.bench_function("plane_tree", |b| b.iter(|| plane_tree(&scene, &i.labels, &TreeInput::default()).unwrap()));
+    g.bench_function("plane_tree", |b| {
+        b.iter(|| plane_tree(&scene, &i.labels, &TreeInput::default()).unwrap())
+    });
     let scene = plane_tree(&scene, &i.labels, &TreeInput::default()).unwrap();
-    g.bench_function("plane_gradients", |b| b.iter(|| plane_gradients(&scene, &i.labels, 1.0).unwrap()));
+    g.bench_function("plane_gradients", |b| {
+        b.iter(|| plane_gradients(&scene, &i.labels, 1.0).unwrap())
+    });
     g.finish();
 }
 

@@ -232,7 +232,11 @@ fn resolve_obliques(out: &mut Scene, input: &ClassifyInput) -> Result<(), NodeEr
 pub struct ClassifyPlanes;
 
 const INPUTS: &[PortSpec] = &[
-    PortSpec::new("scene", PortType::Scene, "the scene with its vanishing point"),
+    PortSpec::new(
+        "scene",
+        PortType::Scene,
+        "the scene with its vanishing point",
+    ),
     PortSpec::new("labels", PortType::Labels, "the segments to classify"),
 ];
 const OUTPUTS: &[PortSpec] = &[PortSpec::new(
@@ -413,19 +417,34 @@ mod tests {
             main_plane: Some(2),
             ..Default::default()
         };
-        let e = classify_planes(&scene(), &room(), &input).unwrap_err().to_string();
-        assert!(e.contains("main_plane") && e.contains("segment_2") && e.contains("vertical_left"), "{e}");
+        let e = classify_planes(&scene(), &room(), &input)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("main_plane") && e.contains("segment_2") && e.contains("vertical_left"),
+            "{e}"
+        );
         input.main_plane = Some(5);
         let s = classify_planes(&scene(), &room(), &input).unwrap();
-        assert_eq!(s.main_plane, Some(5), "a ceiling may be chosen as the main plane");
+        assert_eq!(
+            s.main_plane,
+            Some(5),
+            "a ceiling may be chosen as the main plane"
+        );
     }
 
     #[test]
     fn two_main_planes_are_refused_by_the_node() {
-        let e = eval_node(&[("main_plane", ParamValue::Text("segment_1, segment_5".into()))])
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("main_plane") && e.contains("2 segments") && e.contains("segment_5"), "{e}");
+        let e = eval_node(&[(
+            "main_plane",
+            ParamValue::Text("segment_1, segment_5".into()),
+        )])
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("main_plane") && e.contains("2 segments") && e.contains("segment_5"),
+            "{e}"
+        );
         let e = eval_node(&[("main_plane", ParamValue::Text("carpet".into()))])
             .unwrap_err()
             .to_string();
@@ -439,7 +458,11 @@ mod tests {
         let s = Scene::new((40, 30), [20.0, -50.0], 1.0);
         let out = classify_planes(&s, &room(), &ClassifyInput::default()).unwrap();
         assert!(out.planes.iter().all(|p| !p.class.is_vertical()));
-        assert!(out.notes.iter().any(|n| n.contains("horizon") && n.contains("outside")));
+        assert!(
+            out.notes
+                .iter()
+                .any(|n| n.contains("horizon") && n.contains("outside"))
+        );
         assert_eq!(class_of(&out, 4), PlaneClass::HorizontalLower);
         // V inside, but every segment on the horizon row chosen by the user.
         let mut input = ClassifyInput::default();
@@ -450,22 +473,35 @@ mod tests {
         }
         let out = classify_planes(&scene(), &room(), &input).unwrap();
         assert!(
-            out.notes.iter().any(|n| n.contains("no segment left to classify crosses the horizon")),
+            out.notes
+                .iter()
+                .any(|n| n.contains("no segment left to classify crosses the horizon")),
             "{:?}",
             out.notes
         );
-        assert!(out.notes.iter().any(|n| n.contains("no main plane")), "{:?}", out.notes);
+        assert!(
+            out.notes.iter().any(|n| n.contains("no main plane")),
+            "{:?}",
+            out.notes
+        );
     }
 
     #[test]
     fn obliques_need_their_vanishing_point_and_direction() {
         let mut input = ClassifyInput::default();
         input.classes.insert(7, PlaneClass::Oblique(ObliqueType::A));
-        let e = classify_planes(&scene(), &room(), &input).unwrap_err().to_string();
+        let e = classify_planes(&scene(), &room(), &input)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("oblique_vp") && e.contains("segment_7"), "{e}");
         input.oblique_vp.insert(7, [-10.0, 5.0]);
-        let e = classify_planes(&scene(), &room(), &input).unwrap_err().to_string();
-        assert!(e.contains("oblique_direction_deg") && e.contains("segment_7"), "{e}");
+        let e = classify_planes(&scene(), &room(), &input)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("oblique_direction_deg") && e.contains("segment_7"),
+            "{e}"
+        );
         input.oblique_direction_deg.insert(7, 30.0);
         let s = classify_planes(&scene(), &room(), &input).unwrap();
         assert_eq!(
@@ -482,7 +518,11 @@ mod tests {
         input.oblique_direction_deg.insert(1, 45.0);
         let s = classify_planes(&scene(), &room(), &input).unwrap();
         assert_eq!(s.plane(7).unwrap().oblique.unwrap().vp, [20.0, 10.0]);
-        assert!(s.notes.iter().any(|n| n.contains("ignored") && n.contains("segment_1")));
+        assert!(
+            s.notes
+                .iter()
+                .any(|n| n.contains("ignored") && n.contains("segment_1"))
+        );
         assert!(s.report().contains("V' (20.0, 10.0)"));
     }
 
@@ -523,7 +563,9 @@ mod tests {
         assert!(matches!(out.stats.get("report"), Some(Stat::Text(t)) if t.contains("frontal")));
         let mut bad = BTreeMap::new();
         bad.insert("window".to_string(), ParamValue::Text("frontal".into()));
-        let e = eval_node(&[("classes", ParamValue::Map(bad))]).unwrap_err().to_string();
+        let e = eval_node(&[("classes", ParamValue::Map(bad))])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("classes") && e.contains("\"window\""), "{e}");
     }
 }

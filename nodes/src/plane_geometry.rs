@@ -191,7 +191,8 @@ pub fn segment_geometry(labels: &Labels, vp: [f64; 2]) -> (Vec<SegmentGeometry>,
             (g, adj)
         })
         .collect();
-    let mut out: Vec<SegmentGeometry> = segs.iter().map(|s| SegmentGeometry::new(s.label)).collect();
+    let mut out: Vec<SegmentGeometry> =
+        segs.iter().map(|s| SegmentGeometry::new(s.label)).collect();
     let mut adj = Adjacency::new();
     for (g, a) in chunks {
         for (o, c) in out.iter_mut().zip(&g) {
@@ -334,7 +335,10 @@ mod tests {
             for (a, b) in fast.iter().zip(&slow) {
                 assert_eq!(a.area, b.area);
                 assert_eq!(a.bbox, b.bbox);
-                assert_eq!((a.lowest_x_sum, a.lowest_count), (b.lowest_x_sum, b.lowest_count));
+                assert_eq!(
+                    (a.lowest_x_sum, a.lowest_count),
+                    (b.lowest_x_sum, b.lowest_count)
+                );
                 assert_eq!(a.horizon, b.horizon, "{vp:?}");
                 assert_eq!(a.vertical, b.vertical);
                 for k in 0..2 {
@@ -345,7 +349,10 @@ mod tests {
                         assert_eq!(e.is_empty(), f.is_empty());
                         if !e.is_empty() {
                             assert!((e.min - f.min).abs() < 1e-12 && (e.max - f.max).abs() < 1e-12);
-                            assert!((e.near_v - f.near_v).abs() < 1e-12 && (e.far_v - f.far_v).abs() < 1e-12);
+                            assert!(
+                                (e.near_v - f.near_v).abs() < 1e-12
+                                    && (e.far_v - f.far_v).abs() < 1e-12
+                            );
                         }
                     }
                 }
@@ -373,7 +380,10 @@ mod tests {
     fn same_result_on_one_thread() {
         let l = pattern();
         let a = segment_geometry(&l, [60.3, 100.7]);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
         let b = pool.install(|| segment_geometry(&l, [60.3, 100.7]));
         assert_eq!(a, b);
     }

@@ -56,7 +56,9 @@ impl Ramp {
     pub fn at(&self, p: [f64; 2]) -> f64 {
         match *self {
             Ramp::Constant(g) => g.max(0.0),
-            Ramp::Linear { n, q, k } => (k * ((p[0] - q[0]) * n[0] + (p[1] - q[1]) * n[1])).max(0.0),
+            Ramp::Linear { n, q, k } => {
+                (k * ((p[0] - q[0]) * n[0] + (p[1] - q[1]) * n[1])).max(0.0)
+            }
         }
     }
 }
@@ -105,11 +107,14 @@ pub fn plane_gradients(
         ));
     };
     let main_plane = scene.plane(main).ok_or_else(|| {
-        NodeError::Invalid(format!("the scene's main plane (label {main}) is not one of its planes"))
+        NodeError::Invalid(format!(
+            "the scene's main plane (label {main}) is not one of its planes"
+        ))
     })?;
     if main_plane.depth != Some(0) {
         return Err(NodeError::Invalid(
-            "the scene has no touching-plane tree: connect plane_tree before plane_gradients".into(),
+            "the scene has no touching-plane tree: connect plane_tree before plane_gradients"
+                .into(),
         ));
     }
     let v = scene.vanishing_point;
@@ -120,7 +125,12 @@ pub fn plane_gradients(
         .map(|s| scene.plane(s.label).and_then(|p| vanishing_line(p, v)))
         .collect();
     let extremes = distance_extremes(labels, &lines);
-    let index_of = |label: u32| labels.segments.binary_search_by_key(&label, |s| s.label).ok();
+    let index_of = |label: u32| {
+        labels
+            .segments
+            .binary_search_by_key(&label, |s| s.label)
+            .ok()
+    };
     let mut ramps: Vec<Option<Ramp>> = vec![None; labels.segments.len()];
     let mut out: Vec<PlaneHeight> = Vec::new();
     let mut order: Vec<&Plane> = scene.planes.iter().collect();
@@ -142,8 +152,14 @@ pub fn plane_gradients(
         } else if p.label == main {
             match (line, d_nearest) {
                 (Some((q, n)), Some(d)) if d > 0.0 => Ok((
-                    Ramp::Linear { n, q, k: near_height / d },
-                    format!("main plane: {near_height:.3} at its nearest pixel, {d:.1} px from its vanishing line"),
+                    Ramp::Linear {
+                        n,
+                        q,
+                        k: near_height / d,
+                    },
+                    format!(
+                        "main plane: {near_height:.3} at its nearest pixel, {d:.1} px from its vanishing line"
+                    ),
                 )),
                 (Some(_), _) => {
                     return Err(NodeError::Invalid(format!(
@@ -167,9 +183,17 @@ pub fn plane_gradients(
         match result {
             Ok((ramp, how)) => {
                 ramps[i] = Some(ramp);
-                out.push(PlaneHeight { label: p.label, ramp: Some(ramp), how });
+                out.push(PlaneHeight {
+                    label: p.label,
+                    ramp: Some(ramp),
+                    how,
+                });
             }
-            Err(how) => out.push(PlaneHeight { label: p.label, ramp: None, how }),
+            Err(how) => out.push(PlaneHeight {
+                label: p.label,
+                ramp: None,
+                how,
+            }),
         }
     }
     out.sort_by_key(|h| h.label);
@@ -192,14 +216,32 @@ fn anchor(
         .ok_or("its master has no height yet")?;
     let master_name = scene.plane(master).map_or("?", |m| m.name.as_str());
     let (g, at, from) = if let Some(g0) = p.g0_point {
-        (master_ramp.at(g0), None, format!("G0 {:.3} read on the main plane at ({:.0}, {:.0})", master_ramp.at(g0), g0[0], g0[1]))
+        (
+            master_ramp.at(g0),
+            None,
+            format!(
+                "G0 {:.3} read on the main plane at ({:.0}, {:.0})",
+                master_ramp.at(g0),
+                g0[0],
+                g0[1]
+            ),
+        )
     } else {
         let c = p.contact.ok_or("has a master but no contact point")?;
         let g = master_ramp.at(c);
-        (g, Some(c), format!("{g:.3} inherited from {master_name} at ({:.0}, {:.0})", c[0], c[1]))
+        (
+            g,
+            Some(c),
+            format!(
+                "{g:.3} inherited from {master_name} at ({:.0}, {:.0})",
+                c[0], c[1]
+            ),
+        )
     };
     match (line, at) {
-        (None, _) if p.class == PlaneClass::Frontal => Ok((Ramp::Constant(g), format!("constant: {from}"))),
+        (None, _) if p.class == PlaneClass::Frontal => {
+            Ok((Ramp::Constant(g), format!("constant: {from}")))
+        }
         (None, _) => Err(format!("is {} and has no vanishing line", p.class.name())),
         (Some((q, n)), Some(c)) => {
             let d = (c[0] - q[0]) * n[0] + (c[1] - q[1]) * n[1];
@@ -209,12 +251,17 @@ fn anchor(
                     c[0], c[1]
                 ));
             }
-            Ok((Ramp::Linear { n, q, k: g / d }, format!("ramp to 0 on its vanishing line: {from}")))
+            Ok((
+                Ramp::Linear { n, q, k: g / d },
+                format!("ramp to 0 on its vanishing line: {from}"),
+            ))
         }
         (Some((q, n)), None) => match d_nearest {
             Some(d) if d > 0.0 => Ok((
                 Ramp::Linear { n, q, k: g / d },
-                format!("ramp to 0 on its vanishing line: {from}, placed at its nearest pixel {d:.1} px from the line"),
+                format!(
+                    "ramp to 0 on its vanishing line: {from}, placed at its nearest pixel {d:.1} px from the line"
+                ),
             )),
             _ => Err("has no pixel on its side of its vanishing line".into()),
         },
@@ -322,7 +369,11 @@ pub fn heights_report(scene: &Scene, heights: &[PlaneHeight]) -> String {
 pub struct PlaneGradients;
 
 const INPUTS: &[PortSpec] = &[
-    PortSpec::new("scene", PortType::Scene, "the scene with its touching-plane tree"),
+    PortSpec::new(
+        "scene",
+        PortType::Scene,
+        "the scene with its touching-plane tree",
+    ),
     PortSpec::new("labels", PortType::Labels, "the segments"),
 ];
 const OUTPUTS: &[PortSpec] = &[PortSpec::new(

@@ -197,7 +197,8 @@ pub fn plane_tree(scene: &Scene, labels: &Labels, input: &TreeInput) -> Result<S
             let p = &mut out.planes[i];
             p.master = Some(main);
             p.g0_point = Some(g0);
-            p.reason.push_str("; G0 picked on the main plane by the user");
+            p.reason
+                .push_str("; G0 picked on the main plane by the user");
             edges.push((main, label));
             continue;
         }
@@ -282,7 +283,11 @@ pub fn plane_tree(scene: &Scene, labels: &Labels, input: &TreeInput) -> Result<S
     for p in &mut out.planes {
         p.depth = depth.get(&p.label).copied();
         if p.depth.is_none() && p.master.is_some() {
-            unreachable.push(format!("{} (master {})", p.name, name(p.master.unwrap_or(0))));
+            unreachable.push(format!(
+                "{} (master {})",
+                p.name,
+                name(p.master.unwrap_or(0))
+            ));
         }
     }
     out.notes.extend(notes);
@@ -313,9 +318,17 @@ fn auto_contact(
         PlaneClass::Frontal => {
             if master_class == PlaneClass::HorizontalUpper {
                 let x = (g.bbox[0] + g.bbox[2]) as f64 / 2.0 + 0.5;
-                Ok((master, [x, g.bbox[1] as f64 + 0.5], "hangs by its highest pixel".into()))
+                Ok((
+                    master,
+                    [x, g.bbox[1] as f64 + 0.5],
+                    "hangs by its highest pixel".into(),
+                ))
             } else {
-                Ok((master, g.lowest_point(), "rests on it by its lowest pixel".into()))
+                Ok((
+                    master,
+                    g.lowest_point(),
+                    "rests on it by its lowest pixel".into(),
+                ))
             }
         }
         PlaneClass::VerticalLeft | PlaneClass::VerticalRight => {
@@ -331,11 +344,14 @@ fn auto_contact(
                     t[1],
                     "meets it at the near top corner of its bounding trapezoid".into(),
                 )),
-                _ => Err("a vertical plane whose master is not horizontal needs a contact point".into()),
+                _ => Err(
+                    "a vertical plane whose master is not horizontal needs a contact point".into(),
+                ),
             }
         }
         PlaneClass::HorizontalLower | PlaneClass::HorizontalUpper => {
-            let t = trap.ok_or("it has no pixels on its side of the horizon, so no bounding trapezoid")?;
+            let t = trap
+                .ok_or("it has no pixels on its side of the horizon, so no bounding trapezoid")?;
             let wall = if user_master {
                 Some(master).filter(|_| master_class.is_vertical())
             } else {
@@ -345,8 +361,13 @@ fn auto_contact(
                     .iter()
                     .filter(|p| p.class.is_vertical() && p.label != label)
                     .filter_map(|p| {
-                        let key = if p.label < label { (p.label, label) } else { (label, p.label) };
-                        adj.get(&key).map(|&n| (n, std::cmp::Reverse(p.label), p.label))
+                        let key = if p.label < label {
+                            (p.label, label)
+                        } else {
+                            (label, p.label)
+                        };
+                        adj.get(&key)
+                            .map(|&n| (n, std::cmp::Reverse(p.label), p.label))
                     })
                     .max()
                     .map(|(_, _, l)| l)
@@ -369,7 +390,9 @@ fn auto_contact(
                 ),
             ))
         }
-        PlaneClass::Oblique(_) => Err("an oblique plane needs a G0 point (`g0_points`) or a contact point".into()),
+        PlaneClass::Oblique(_) => {
+            Err("an oblique plane needs a G0 point (`g0_points`) or a contact point".into())
+        }
         PlaneClass::Unclassified => Err("it has no class yet (classify_planes' `classes`)".into()),
     }
 }
@@ -394,10 +417,10 @@ fn check_contact(
             }
         }
     }
-    let at = labels
-        .raster
-        .get(x, y)
-        .map_or_else(|| "outside the picture".to_string(), |&l| format!("in {}", name(l)));
+    let at = labels.raster.get(x, y).map_or_else(
+        || "outside the picture".to_string(),
+        |&l| format!("in {}", name(l)),
+    );
     Err(param_error(
         "contacts",
         format!(

@@ -7,7 +7,9 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use rilievo_nodes::node::{CancelToken, EvalCtx, Inputs, Limits, Node, Outputs, ParamValue, Params};
+use rilievo_nodes::node::{
+    CancelToken, EvalCtx, Inputs, Limits, Node, Outputs, ParamValue, Params,
+};
 use rilievo_nodes::raster::Raster;
 use rilievo_nodes::scene::{PlaneClass, Scene};
 use rilievo_nodes::value::{Labels, RgbImage, Segment, Stat, Value};
@@ -165,7 +167,12 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
         // Classes: every automatic class is the true one.
         for s in &p.segments {
             let got = scene.plane(s.label).unwrap().class;
-            assert_eq!(got.name(), s.kind.plane_class(), "seed {seed}: {}\n{report}", s.name);
+            assert_eq!(
+                got.name(),
+                s.kind.plane_class(),
+                "seed {seed}: {}\n{report}",
+                s.name
+            );
         }
         // The floor: linear in the row, zero at the true horizon.
         let floor = p.segment("floor").unwrap();
@@ -184,7 +191,11 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
         let rb = h as f64 - 0.5;
         let scale = (a + b * rb) / p.floor_height_at(rb);
         // Walls: linear in the column distance to l_v, zero on it.
-        for s in p.segments.iter().filter(|s| matches!(s.kind, SegmentKind::WallLeft | SegmentKind::WallRight)) {
+        for s in p
+            .segments
+            .iter()
+            .filter(|s| matches!(s.kind, SegmentKind::WallLeft | SegmentKind::WallRight))
+        {
             let (cols, zs): (Vec<f64>, Vec<f64>) = pixels(s.label)
                 .map(|i| ((i % w) as f64 + 0.5, zat(i)))
                 .unzip();
@@ -204,10 +215,18 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
             let mid = cols.iter().sum::<f64>() / cols.len() as f64;
             let ours = a + b * mid;
             let want = scale * p.wall_height_at(mid);
-            assert!((ours / want - 1.0).abs() < 0.03, "seed {seed}: {} {ours} vs {want}", s.name);
+            assert!(
+                (ours / want - 1.0).abs() < 0.03,
+                "seed {seed}: {} {ours} vs {want}",
+                s.name
+            );
         }
         // Standing objects: the floor's height at their contact row.
-        let frontal: Vec<_> = p.segments.iter().filter(|s| s.flat_height.is_some()).collect();
+        let frontal: Vec<_> = p
+            .segments
+            .iter()
+            .filter(|s| s.flat_height.is_some())
+            .collect();
         for s in &frontal {
             let ours = zat(pixels(s.label).next().unwrap());
             if let Some(c) = s.contact {
@@ -222,7 +241,11 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
                 // row), the error is that of the estimated horizon over the
                 // contact's distance to it.
                 let want = scale * f64::from(c.height);
-                assert!((ours / want - 1.0).abs() < 0.03, "seed {seed}: {} {ours} vs truth {want}", s.name);
+                assert!(
+                    (ours / want - 1.0).abs() < 0.03,
+                    "seed {seed}: {} {ours} vs truth {want}",
+                    s.name
+                );
             }
         }
         // Depth order of every pair of frontal segments.
@@ -234,7 +257,12 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
                         zat(pixels(s.label).next().unwrap()),
                         zat(pixels(t.label).next().unwrap()),
                     );
-                    assert!(zs > zt, "seed {seed}: {} ({zs}) should be in front of {} ({zt})", s.name, t.name);
+                    assert!(
+                        zs > zt,
+                        "seed {seed}: {} ({zs}) should be in front of {} ({zt})",
+                        s.name,
+                        t.name
+                    );
                 }
             }
         }
@@ -246,7 +274,10 @@ fn twenty_rooms_give_a_consistent_flat_layered_relief() {
         }
     }
     assert!(objects >= 40, "only {objects} objects checked");
-    eprintln!("worst vanishing-point error: {:.3} % of the diagonal", 100.0 * worst_vp);
+    eprintln!(
+        "worst vanishing-point error: {:.3} % of the diagonal",
+        100.0 * worst_vp
+    );
 }
 
 #[test]
@@ -274,19 +305,36 @@ fn a_vanishing_point_outside_the_picture_is_legal() {
         &[],
     );
     let cs = scene_of(&cl);
-    assert!(cs.notes.iter().any(|n| n.contains("horizon") && n.contains("outside the picture")));
+    assert!(
+        cs.notes
+            .iter()
+            .any(|n| n.contains("horizon") && n.contains("outside the picture"))
+    );
     let mut classes = BTreeMap::new();
     for seg in &p.segments {
-        classes.insert(seg.name.clone(), ParamValue::Text(seg.kind.plane_class().into()));
+        classes.insert(
+            seg.name.clone(),
+            ParamValue::Text(seg.kind.plane_class().into()),
+        );
     }
     let cl = eval(
         &classify_planes::ClassifyPlanes,
         vec![vp.values[0].clone(), labels.clone()],
         &[("classes", ParamValue::Map(classes))],
     );
-    let tree = eval(&plane_tree::PlaneTree, vec![cl.values[0].clone(), labels.clone()], &[]);
-    let grad = eval(&plane_gradients::PlaneGradients, vec![tree.values[0].clone(), labels], &[]);
-    let Value::Height(z) = &grad.values[0] else { panic!() };
+    let tree = eval(
+        &plane_tree::PlaneTree,
+        vec![cl.values[0].clone(), labels.clone()],
+        &[],
+    );
+    let grad = eval(
+        &plane_gradients::PlaneGradients,
+        vec![tree.values[0].clone(), labels],
+        &[],
+    );
+    let Value::Height(z) = &grad.values[0] else {
+        panic!()
+    };
     let floor = p.segment("floor").unwrap();
     let (rows, zs): (Vec<f64>, Vec<f64>) = (0..p.labels.len())
         .filter(|&i| p.labels[i] == floor.label)
@@ -294,7 +342,11 @@ fn a_vanishing_point_outside_the_picture_is_legal() {
         .unzip();
     let (a, b, r2) = fit(&rows, &zs);
     assert!(r2 > 0.999);
-    assert!((-a / b - truth[1]).abs() < 0.01 * 300.0, "zero at {}", -a / b);
+    assert!(
+        (-a / b - truth[1]).abs() < 0.01 * 300.0,
+        "zero at {}",
+        -a / b
+    );
 }
 
 #[test]

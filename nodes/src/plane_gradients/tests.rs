@@ -4,7 +4,7 @@
 use super::*;
 use crate::classify_planes::{ClassifyInput, classify_planes};
 use crate::plane_tree::{TreeInput, plane_tree};
-use crate::scene::{ObliqueType, Oblique};
+use crate::scene::{Oblique, ObliqueType};
 use crate::scene_fixtures::{V, label::*, room, scene};
 
 fn built(tree: &TreeInput) -> Scene {
@@ -50,7 +50,10 @@ fn the_room_is_contact_consistent_and_zero_at_the_horizon() {
         let foot = (0..30).rev().find(|&y| *r.raster.at(x, y) == LEFT).unwrap();
         if *r.raster.at(x, foot + 1) == FLOOR {
             let (a, b) = (at(&z, x, foot), at(&z, x, foot + 1));
-            assert!((a - b).abs() < 1.5 * (1.0 / 19.5), "x {x}: wall {a}, floor {b}");
+            assert!(
+                (a - b).abs() < 1.5 * (1.0 / 19.5),
+                "x {x}: wall {a}, floor {b}"
+            );
         }
     }
     // The ceiling hangs from a wall and is 0 towards the horizon.
@@ -79,7 +82,11 @@ fn near_height_scales_everything() {
 /// y 15..35) whose G0 is read on the floor at (30, 30).
 fn oblique_patch(t: ObliqueType, vp: Option<[f64; 2]>, deg: f64) -> (Raster<f32>, Oblique) {
     let labels = Labels::from_raster(Raster::from_fn(60, 40, |x, y| {
-        if (10..50).contains(&x) && (15..35).contains(&y) { 2 } else { 1 }
+        if (10..50).contains(&x) && (15..35).contains(&y) {
+            2
+        } else {
+            1
+        }
     }));
     let mut input = ClassifyInput::default();
     input.classes.insert(1, PlaneClass::HorizontalLower);
@@ -138,7 +145,10 @@ fn check_oblique(t: ObliqueType, vp: Option<[f64; 2]>, deg: f64) {
     let g = b.hypot(c);
     assert!(g > 1e-4, "{t:?}: flat");
     let cross = (b * dir[1] - c * dir[0]).abs() / g;
-    assert!(cross < 1e-6, "{t:?}: gradient ({b}, {c}) not along {deg} deg");
+    assert!(
+        cross < 1e-6,
+        "{t:?}: gradient ({b}, {c}) not along {deg} deg"
+    );
     // ... reaching 0 at V'.
     let at_vp = a + b * o.vp[0] + c * o.vp[1];
     assert!(at_vp.abs() < 1e-6, "{t:?}: {at_vp} at V'");
@@ -197,14 +207,20 @@ fn a_main_plane_beyond_its_horizon_is_an_error_naming_it() {
     let s = classify_planes(&Scene::new((10, 10), [5.0, 40.0], 1.0), &labels, &input).unwrap();
     let s = plane_tree(&s, &labels, &TreeInput::default()).unwrap();
     let e = plane_gradients(&s, &labels, 1.0).unwrap_err().to_string();
-    assert!(e.contains("segment_1") && e.contains("no pixel on its side"), "{e}");
+    assert!(
+        e.contains("segment_1") && e.contains("no pixel on its side"),
+        "{e}"
+    );
 }
 
 #[test]
 fn same_heights_on_one_thread() {
     let s = built(&TreeInput::default());
     let (a, _) = plane_gradients(&s, &room(), 1.0).unwrap();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let (b, _) = pool.install(|| plane_gradients(&s, &room(), 1.0).unwrap());
     assert_eq!(a, b);
 }

@@ -57,9 +57,18 @@ fn the_automatic_tree_of_the_room() {
     assert_eq!(c.depth, Some(2));
     // The cloud has no class: reported, not in the tree.
     assert_eq!(plane(&s, CLOUD).depth, None);
-    assert!(s.notes.iter().any(|n| n.contains("segment_7 is not in the tree")), "{:?}", s.notes);
+    assert!(
+        s.notes
+            .iter()
+            .any(|n| n.contains("segment_7 is not in the tree")),
+        "{:?}",
+        s.notes
+    );
     let rep = s.report();
-    assert!(rep.contains("touches segment_1") && rep.contains("tree depth 2"), "{rep}");
+    assert!(
+        rep.contains("touches segment_1") && rep.contains("tree depth 2"),
+        "{rep}"
+    );
 }
 
 #[test]
@@ -74,7 +83,10 @@ fn g0_points_and_user_contacts() {
     input.contacts.insert(FIGURE, [25.0, 26.0]);
     let s = plane_tree(&scene, &room(), &input).unwrap();
     let c = plane(&s, CLOUD);
-    assert_eq!((c.master, c.g0_point, c.depth), (Some(FLOOR), Some([20.0, 20.0]), Some(1)));
+    assert_eq!(
+        (c.master, c.g0_point, c.depth),
+        (Some(FLOOR), Some([20.0, 20.0]), Some(1))
+    );
     assert!(s.report().contains("G0 from the main plane at (20, 20)"));
     assert_eq!(plane(&s, FIGURE).contact, Some([25.0, 26.0]));
     assert!(plane(&s, FIGURE).reason.contains("set by the user"));
@@ -85,12 +97,16 @@ fn a_cycle_in_user_masters_is_an_error_naming_it() {
     let mut input = TreeInput::default();
     input.masters.insert(FIGURE, BACK);
     input.masters.insert(BACK, FIGURE);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("masters") && e.contains("cycle"), "{e}");
     assert!(e.contains("segment_4") && e.contains("segment_6"), "{e}");
     input.masters.clear();
     input.masters.insert(FIGURE, FIGURE);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("its own master"), "{e}");
 }
 
@@ -99,11 +115,21 @@ fn a_contact_outside_both_planes_is_an_error() {
     let mut input = TreeInput::default();
     // (3, 1) is in the cloud, far from the figure and the floor.
     input.contacts.insert(FIGURE, [3.0, 1.0]);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
-    assert!(e.contains("contacts") && e.contains("neither") && e.contains("in segment_7"), "{e}");
-    assert!(e.contains("\"segment_6\"") && e.contains("\"segment_1\""), "{e}");
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("contacts") && e.contains("neither") && e.contains("in segment_7"),
+        "{e}"
+    );
+    assert!(
+        e.contains("\"segment_6\"") && e.contains("\"segment_1\""),
+        "{e}"
+    );
     input.contacts.insert(FIGURE, [500.0, 1.0]);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("outside the picture"), "{e}");
     // Within two pixels of the figure is accepted (a click on its outline).
     input.contacts.insert(FIGURE, [29.5, 20.0]);
@@ -115,26 +141,45 @@ fn conflicting_annotations_are_errors() {
     let mut input = TreeInput::default();
     input.g0_points.insert(FIGURE, [20.0, 20.0]);
     input.contacts.insert(FIGURE, [26.0, 23.0]);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
-    assert!(e.contains("g0_points") && e.contains("conflicts") && e.contains("segment_6"), "{e}");
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("g0_points") && e.contains("conflicts") && e.contains("segment_6"),
+        "{e}"
+    );
     let mut input = TreeInput::default();
     input.contacts.insert(FLOOR, [20.0, 20.0]);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
-    assert!(e.contains("the main plane") && e.contains("segment_1"), "{e}");
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("the main plane") && e.contains("segment_1"),
+        "{e}"
+    );
     // A ceiling given a frontal master needs a contact point.
     let mut input = TreeInput::default();
     input.masters.insert(CEILING, BACK);
-    let e = plane_tree(&classified(), &room(), &input).unwrap_err().to_string();
-    assert!(e.contains("contacts") && e.contains("segment_5") && e.contains("segment_4"), "{e}");
+    let e = plane_tree(&classified(), &room(), &input)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("contacts") && e.contains("segment_5") && e.contains("segment_4"),
+        "{e}"
+    );
 }
 
 #[test]
 fn a_scene_without_main_plane_or_classes_is_refused() {
-    let e = plane_tree(&scene(), &room(), &TreeInput::default()).unwrap_err().to_string();
+    let e = plane_tree(&scene(), &room(), &TreeInput::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("classify_planes"), "{e}");
     let mut s = classified();
     s.main_plane = None;
-    let e = plane_tree(&s, &room(), &TreeInput::default()).unwrap_err().to_string();
+    let e = plane_tree(&s, &room(), &TreeInput::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no main plane"), "{e}");
 }
 
@@ -146,7 +191,9 @@ fn a_master_outside_the_tree_leaves_its_slave_unreachable() {
     let s = plane_tree(&classified(), &room(), &input).unwrap();
     assert_eq!(plane(&s, FIGURE).depth, None);
     assert!(
-        s.notes.iter().any(|n| n.contains("not reachable") && n.contains("segment_6 (master segment_7)")),
+        s.notes
+            .iter()
+            .any(|n| n.contains("not reachable") && n.contains("segment_6 (master segment_7)")),
         "{:?}",
         s.notes
     );

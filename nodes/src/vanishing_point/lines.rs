@@ -271,7 +271,7 @@ fn principal_axis(pts: &[(f64, f64, f64)]) -> Option<(f64, f64, f64, f64)> {
         cx += m * x;
         cy += m * y;
     }
-    if !(sw > 0.0) {
+    if sw.is_nan() || sw <= 0.0 {
         return None;
     }
     cx /= sw;
@@ -296,7 +296,11 @@ fn fit_rectangle(region: &[u32], w: usize, mag: &[f32]) -> Option<LineSegment> {
         .iter()
         .map(|&p| {
             let p = p as usize;
-            ((p % w) as f64 + 1.0, (p / w) as f64 + 1.0, f64::from(mag[p]))
+            (
+                (p % w) as f64 + 1.0,
+                (p / w) as f64 + 1.0,
+                f64::from(mag[p]),
+            )
         })
         .collect();
     let (cx, cy, ux, uy) = principal_axis(&pts)?;
@@ -444,6 +448,9 @@ mod tests {
         // every coordinate stays finite.
         let segs = detect_segments(&nan, 5.0);
         assert!(!segs.is_empty());
-        assert!(segs.iter().all(|s| s.a.iter().chain(&s.b).all(|c| c.is_finite())));
+        assert!(
+            segs.iter()
+                .all(|s| s.a.iter().chain(&s.b).all(|c| c.is_finite()))
+        );
     }
 }

@@ -221,7 +221,9 @@ const PARAMS: &[ParamSpec] = &[
     },
     ParamSpec {
         name: "point",
-        kind: ParamKind::Point { default: [0.0, 0.0] },
+        kind: ParamKind::Point {
+            default: [0.0, 0.0],
+        },
         doc: "the vanishing point in manual mode, in painting pixels (may lie outside the picture)",
     },
     ParamSpec {
@@ -315,9 +317,9 @@ impl Node for VanishingPoint {
         let scene = if params.text("mode")? == "manual" {
             let [x, y] = params.point("point")?;
             let mut scene = Scene::new(size, [x * ctx.scale, y * ctx.scale], 1.0);
-            scene
-                .notes
-                .push(format!("vanishing point set by hand at ({x}, {y}) painting px"));
+            scene.notes.push(format!(
+                "vanishing point set by hand at ({x}, {y}) painting px"
+            ));
             scene
         } else {
             ctx.progress(0.0)?;

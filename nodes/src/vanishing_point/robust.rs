@@ -165,7 +165,7 @@ fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
     }
     let det = a * c - b * b;
     let scale = (a + c) * (a + c);
-    if !(det > 1e-10 * scale) {
+    if det.is_nan() || det <= 1e-10 * scale {
         return None;
     }
     Some([(c * r0 - b * r1) / det, (a * r1 - b * r0) / det])
@@ -346,12 +346,16 @@ mod tests {
             robust_vanishing_point(&one, &settings()),
             Err(VpFailure::TooFewSegments { usable: 1 })
         );
-        let horizontals: Vec<_> = (0..5).map(|k| ray([0.0, k as f64 * 10.0], 0.0, 0.0, 50.0)).collect();
+        let horizontals: Vec<_> = (0..5)
+            .map(|k| ray([0.0, k as f64 * 10.0], 0.0, 0.0, 50.0))
+            .collect();
         assert_eq!(
             robust_vanishing_point(&horizontals, &settings()),
             Err(VpFailure::TooFewSegments { usable: 0 })
         );
-        let parallel: Vec<_> = (0..5).map(|k| ray([k as f64 * 30.0, 0.0], 40.0, 0.0, 80.0)).collect();
+        let parallel: Vec<_> = (0..5)
+            .map(|k| ray([k as f64 * 30.0, 0.0], 40.0, 0.0, 80.0))
+            .collect();
         assert_eq!(
             robust_vanishing_point(&parallel, &settings()),
             Err(VpFailure::NoIntersection)

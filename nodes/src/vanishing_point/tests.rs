@@ -67,7 +67,9 @@ fn rays(w: usize, h: usize, v: [f64; 2], angles: &[f64]) -> Raster<f32> {
     })
 }
 
-const ANGLES: &[f64] = &[20.0, 35.0, 55.0, 70.0, 110.0, 125.0, 145.0, 160.0, 200.0, 340.0];
+const ANGLES: &[f64] = &[
+    20.0, 35.0, 55.0, 70.0, 110.0, 125.0, 145.0, 160.0, 200.0, 340.0,
+];
 
 #[test]
 fn finds_converging_rays_and_reports_confidence() {
@@ -77,7 +79,9 @@ fn finds_converging_rays_and_reports_confidence() {
     let [x, y] = s.vanishing_point;
     assert!((x - v[0]).hypot(y - v[1]) < 0.5, "({x}, {y})");
     assert!(s.confidence > 0.9, "{}", s.confidence);
-    assert!(matches!(out.stats.get("report"), Some(Stat::Text(t)) if t.contains("vanishing point")));
+    assert!(
+        matches!(out.stats.get("report"), Some(Stat::Text(t)) if t.contains("vanishing point"))
+    );
 }
 
 #[test]
@@ -106,7 +110,10 @@ fn a_featureless_image_asks_for_a_manual_point() {
     let s = scene_of(&out);
     assert_eq!((s.vanishing_point, s.confidence), ([50.0, 40.0], 0.0));
     let r = s.report();
-    assert!(r.contains("found 0 usable") && r.contains("manual") && r.contains("confidence 0"), "{r}");
+    assert!(
+        r.contains("found 0 usable") && r.contains("manual") && r.contains("confidence 0"),
+        "{r}"
+    );
 }
 
 #[test]
@@ -116,9 +123,21 @@ fn lines_in_keeps_only_lines_of_the_marked_segments() {
     let (v, u) = ([100.0, 100.0], [300.0, 60.0]);
     let a = rays(400, 300, v, &[30.0, 60.0, 80.0, 100.0, 130.0]);
     let b = rays(400, 300, u, &[40.0, 60.0, 75.0, 105.0, 120.0, 140.0]);
-    let gray = Raster::from_fn(400, 300, |x, y| if x < 200 { *a.at(x, y) } else { *b.at(x, y) });
-    let labels = Labels::from_raster(Raster::from_fn(400, 300, |x, _| if x < 200 { 1 } else { 2 }));
-    for (name, keep, want) in [("segment_1", true, v), ("2", false, v), ("segment_2", true, u)] {
+    let gray = Raster::from_fn(
+        400,
+        300,
+        |x, y| if x < 200 { *a.at(x, y) } else { *b.at(x, y) },
+    );
+    let labels = Labels::from_raster(Raster::from_fn(
+        400,
+        300,
+        |x, _| if x < 200 { 1 } else { 2 },
+    ));
+    for (name, keep, want) in [
+        ("segment_1", true, v),
+        ("2", false, v),
+        ("segment_2", true, u),
+    ] {
         let mut m = BTreeMap::new();
         m.insert(name.to_string(), ParamValue::Bool(keep));
         let out = eval(
@@ -142,7 +161,9 @@ fn lines_in_errors_name_the_problem() {
     let e = eval(gray.clone(), None, &p, 1.0).unwrap_err().to_string();
     assert!(e.contains("lines_in") && e.contains("labels"), "{e}");
     let labels = Labels::from_raster(Raster::filled(100, 100, 3));
-    let e = eval(gray.clone(), Some(labels), &p, 1.0).unwrap_err().to_string();
+    let e = eval(gray.clone(), Some(labels), &p, 1.0)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("\"floor\"") && e.contains("segment_3"), "{e}");
     let small = Labels::from_raster(Raster::filled(10, 10, 3));
     let e = eval(gray, Some(small), &[], 1.0).unwrap_err().to_string();
@@ -193,7 +214,10 @@ fn perugino_with_drawn_orthogonals() {
     ));
     let [x, y] = s.vanishing_point;
     let err = (x - PERUGINO_VP[0]).hypot(y - PERUGINO_VP[1]);
-    eprintln!("perugino lines: ({x:.1}, {y:.1}) err {err:.1} px, {:?}", out.stats);
+    eprintln!(
+        "perugino lines: ({x:.1}, {y:.1}) err {err:.1} px, {:?}",
+        out.stats
+    );
     // The drawn lines are exact: 0.5 % of the 915 px diagonal.
     assert!(err < 4.6, "({x:.1}, {y:.1}) is {err:.1} px off");
 }
@@ -219,9 +243,15 @@ fn perugino_painting_with_the_piazza_marked() {
     let s = scene_of(&out);
     let [x, y] = s.vanishing_point;
     let err = (x - PERUGINO_VP[0]).hypot(y - PERUGINO_VP[1]);
-    eprintln!("perugino piazza: ({x:.1}, {y:.1}) err {err:.1} px, confidence {:.2}", s.confidence);
+    eprintln!(
+        "perugino piazza: ({x:.1}, {y:.1}) err {err:.1} px, confidence {:.2}",
+        s.confidence
+    );
     assert!(err < 18.3, "({x:.1}, {y:.1}) is {err:.1} px off");
-    assert!((388.0..=415.0).contains(&x) && (155.0..=192.0).contains(&y), "({x:.1}, {y:.1})");
+    assert!(
+        (388.0..=415.0).contains(&x) && (155.0..=192.0).contains(&y),
+        "({x:.1}, {y:.1})"
+    );
 }
 
 #[test]
@@ -229,7 +259,10 @@ fn tabitha_fresco() {
     let (s, out) = auto(painting("../assets/paintings/masolino_tabitha.jpeg"));
     let [x, y] = s.vanishing_point;
     eprintln!("tabitha: ({x:.1}, {y:.1}), {:?}", out.stats);
-    assert!((x - 1170.0).abs() <= 30.0 && (y - 436.0).abs() <= 15.0, "({x:.1}, {y:.1})");
+    assert!(
+        (x - 1170.0).abs() <= 30.0 && (y - 436.0).abs() <= 15.0,
+        "({x:.1}, {y:.1})"
+    );
 }
 
 /// Writes the detected segments of the paintings to /tmp/scene/*.csv for a
@@ -238,8 +271,14 @@ fn tabitha_fresco() {
 #[ignore]
 fn dump_segments() {
     for (name, path) in [
-        ("perugino", "tests/data/paintings/perugino_delivery_of_the_keys.jpg"),
-        ("perugino_lines", "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg"),
+        (
+            "perugino",
+            "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+        ),
+        (
+            "perugino_lines",
+            "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
+        ),
         ("tabitha", "../assets/paintings/masolino_tabitha.jpeg"),
     ] {
         let g = painting(path);
@@ -255,4 +294,3 @@ fn dump_segments() {
         std::fs::write(format!("/tmp/scene/{name}.csv"), s).unwrap();
     }
 }
-
