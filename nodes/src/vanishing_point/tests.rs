@@ -294,3 +294,19 @@ fn dump_segments() {
         std::fs::write(format!("/tmp/scene/{name}.csv"), s).unwrap();
     }
 }
+
+/// Prints the unrestricted estimate on the plain Perugino (for the record:
+/// the draperies outvote the faint paving lines).
+#[test]
+#[ignore]
+fn perugino_unrestricted() {
+    let (s, _) = auto(painting(
+        "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+    ));
+    let [x, y] = s.vanishing_point;
+    let err = (x - PERUGINO_VP[0]).hypot(y - PERUGINO_VP[1]);
+    eprintln!(
+        "perugino unrestricted: ({x:.1}, {y:.1}) err {err:.1} px, confidence {:.2}",
+        s.confidence
+    );
+}
