@@ -350,7 +350,7 @@ fn a_vanishing_point_outside_the_picture_is_legal() {
 }
 
 #[test]
-#[ignore]
+#[ignore = "debugging aid, not a check: writes a room and its segments to /tmp/scene"]
 fn dump_room() {
     let seed: u64 = std::env::var("SEED").map_or(2, |s| s.parse().unwrap());
     let (_, p) = rooms(960, 640).into_iter().nth(seed as usize).unwrap();

@@ -268,7 +268,7 @@ fn tabitha_fresco() {
 /// Writes the detected segments of the paintings to /tmp/scene/*.csv for a
 /// look (`cargo test ... dump_segments -- --ignored`).
 #[test]
-#[ignore]
+#[ignore = "debugging aid, not a check: writes the detected segments to /tmp/scene for plotting"]
 fn dump_segments() {
     for (name, path) in [
         (
@@ -298,7 +298,7 @@ fn dump_segments() {
 /// Prints the unrestricted estimate on the plain Perugino (for the record:
 /// the draperies outvote the faint paving lines).
 #[test]
-#[ignore]
+#[ignore = "records a known limitation (fully automatic VP on the plain Perugino is 353 px off); prints, asserts nothing"]
 fn perugino_unrestricted() {
     let (s, _) = auto(painting(
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
