@@ -22,6 +22,7 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod check;
 pub mod detail;
 pub mod export_stl;
 pub mod lab_lightness;
@@ -32,6 +33,7 @@ pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+pub mod svg_labels;
 pub mod testing;
 pub mod value;
 
@@ -47,6 +49,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &svg_labels::SvgLabels,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

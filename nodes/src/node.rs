@@ -120,6 +120,9 @@ pub enum ParamKind {
         /// Default point.
         default: [f64; 2],
     },
+    /// A list of points in painting pixels at full resolution (a polygon, a
+    /// stroke); empty by default. Written `[(x, y), ...]` in graph files.
+    Points,
     /// Three components (e.g. a light vector).
     Vec3 {
         /// Default value.
@@ -143,6 +146,7 @@ impl ParamKind {
             ParamKind::Text { default } => ParamValue::Text(default.to_string()),
             ParamKind::Path => ParamValue::Text(String::new()),
             ParamKind::Point { default } => ParamValue::Point(default),
+            ParamKind::Points => ParamValue::Points(Vec::new()),
             ParamKind::Vec3 { default } => ParamValue::Vec3(default),
             ParamKind::Map { .. } => ParamValue::Map(BTreeMap::new()),
         }
@@ -165,6 +169,7 @@ impl ParamKind {
             ParamKind::Text { .. } => "a string".to_string(),
             ParamKind::Path => "a graph input name or a file path (a string)".to_string(),
             ParamKind::Point { .. } => "a point (x, y) in painting pixels".to_string(),
+            ParamKind::Points => "a list of points [(x, y), ...] in painting pixels".to_string(),
             ParamKind::Vec3 { .. } => "a triple (x, y, z)".to_string(),
             ParamKind::Map { value } => {
                 format!("a map from segment names to {}", value.accepted())
@@ -206,6 +211,13 @@ impl ParamKind {
                     bad()
                 }
             }
+            (ParamKind::Points, ParamValue::Points(p)) => {
+                if p.iter().flatten().all(|c| c.is_finite()) {
+                    Ok(())
+                } else {
+                    bad()
+                }
+            }
             (ParamKind::Vec3 { .. }, ParamValue::Vec3(p)) => {
                 if p.iter().all(|c| c.is_finite()) {
                     Ok(())
@@ -233,6 +245,7 @@ impl ParamKind {
             ParamKind::Text { .. } => "text".into(),
             ParamKind::Path => "path".into(),
             ParamKind::Point { .. } => "point".into(),
+            ParamKind::Points => "points".into(),
             ParamKind::Vec3 { .. } => "vec3".into(),
             ParamKind::Map { value } => format!("map of {}", value.kind_name()),
         }
@@ -242,7 +255,7 @@ impl ParamKind {
     pub fn unit(&self) -> &'static str {
         match self {
             ParamKind::Float { unit, .. } | ParamKind::Int { unit, .. } => unit,
-            ParamKind::Point { .. } => "px",
+            ParamKind::Point { .. } | ParamKind::Points => "px",
             _ => "",
         }
     }
@@ -282,6 +295,8 @@ pub enum ParamValue {
     Point([f64; 2]),
     /// A triple.
     Vec3([f64; 3]),
+    /// A list of points `(x, y)`.
+    Points(Vec<[f64; 2]>),
     /// Segment name → value.
     Map(BTreeMap<String, ParamValue>),
 }
@@ -316,6 +331,11 @@ impl ParamValue {
                 out.push(6);
                 p.iter().for_each(|&c| f(out, c));
             }
+            ParamValue::Points(ps) => {
+                out.push(8);
+                out.extend_from_slice(&(ps.len() as u64).to_le_bytes());
+                ps.iter().flatten().for_each(|&c| f(out, c));
+            }
             ParamValue::Map(m) => {
                 out.push(7);
                 out.extend_from_slice(&(m.len() as u64).to_le_bytes());
@@ -337,6 +357,16 @@ impl std::fmt::Display for ParamValue {
             ParamValue::Text(t) => write!(f, "\"{t}\""),
             ParamValue::Point([x, y]) => write!(f, "({x}, {y})"),
             ParamValue::Vec3([x, y, z]) => write!(f, "({x}, {y}, {z})"),
+            ParamValue::Points(ps) => {
+                f.write_str("[")?;
+                for (i, [x, y]) in ps.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    write!(f, "({x}, {y})")?;
+                }
+                f.write_str("]")
+            }
             ParamValue::Map(m) => {
                 f.write_str("{")?;
                 for (i, (k, v)) in m.iter().enumerate() {
@@ -678,6 +708,14 @@ impl<'a> Params<'a> {
         match self.value(name)? {
             ParamValue::Vec3(v) => Ok(*v),
             _ => Err(Self::wrong(name, "a vec3")),
+        }
+    }
+
+    /// A `Points` parameter.
+    pub fn points(&self, name: &str) -> Result<&[[f64; 2]], NodeError> {
+        match self.value(name)? {
+            ParamValue::Points(v) => Ok(v),
+            _ => Err(Self::wrong(name, "a list of points")),
         }
     }
 

@@ -80,6 +80,12 @@ pub fn tiny_file(kind: &str) -> SourceFile {
                 image::Luma([if x < 4 { 10 } else { 20 }])
             })
             .into()),
+            "svg_labels" => format!(
+                r#"<svg xmlns="http://www.w3.org/2000/svg" width="{n}" height="{n}">
+                   <rect id="floor" width="{n}" height="{n}"/>
+                   <rect id="square" x="2" y="1" width="4" height="4"/></svg>"#
+            )
+            .into_bytes(),
             _ => png(image::RgbImage::from_fn(n, n, |x, y| {
                 image::Rgb([(x * 30) as u8, (y * 30) as u8, 99])
             })

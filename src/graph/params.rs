@@ -74,6 +74,26 @@ fn convert(kind: &ParamKind, v: &ron::Value) -> Result<ParamValue, String> {
             }
             _ => return Err(bad()),
         },
+        ParamKind::Points => match v {
+            ron::Value::Seq(s) => {
+                let mut out = Vec::with_capacity(s.len());
+                for (i, e) in s.iter().enumerate() {
+                    match e {
+                        ron::Value::Seq(p) if p.len() == 2 => {
+                            let x = number(&p[0]);
+                            let y = number(&p[1]);
+                            match (x, y) {
+                                (Some(x), Some(y)) => out.push([x, y]),
+                                _ => return Err(format!("point {i}: {}", bad())),
+                            }
+                        }
+                        _ => return Err(format!("point {i}: {}", bad())),
+                    }
+                }
+                ParamValue::Points(out)
+            }
+            _ => return Err(bad()),
+        },
         ParamKind::Vec3 { .. } => match v {
             ron::Value::Seq(s) if s.len() == 3 => {
                 let mut out = [0.0; 3];
@@ -148,6 +168,13 @@ pub fn to_text(v: &ParamValue) -> String {
             float_text(*y),
             float_text(*z)
         ),
+        ParamValue::Points(ps) => {
+            let items: Vec<String> = ps
+                .iter()
+                .map(|[x, y]| format!("({}, {})", float_text(*x), float_text(*y)))
+                .collect();
+            format!("[{}]", items.join(", "))
+        }
         ParamValue::Map(m) => {
             if m.is_empty() {
                 return "{}".into();
@@ -219,6 +246,22 @@ mod tests {
         assert_eq!(to_text(&v), r#"{ "sky": "b" }"#);
         let e = parse(&m, r#"{"sky": "c"}"#).unwrap_err();
         assert!(e.contains("entry \"sky\""), "{e}");
+    }
+
+    #[test]
+    fn points_lists_read_and_write_back() {
+        let k = ParamKind::Points;
+        let v = parse(&k, "[(1, 2.5), (3.0, -4)]").unwrap();
+        assert_eq!(v, ParamValue::Points(vec![[1.0, 2.5], [3.0, -4.0]]));
+        assert_eq!(to_text(&v), "[(1.0, 2.5), (3.0, -4.0)]");
+        assert_eq!(parse(&k, &to_text(&v)).unwrap(), v);
+        assert_eq!(parse(&k, "[]").unwrap(), ParamValue::Points(vec![]));
+        let e = parse(&k, "[(1, 2), (3)]").unwrap_err();
+        assert!(e.contains("point 1"), "{e}");
+        assert!(parse(&k, "(1, 2)").is_err());
+        let m = ParamKind::Map { value: &ParamKind::Points };
+        let v = parse(&m, r#"{"st_peter": [(0, 0), (10, 0), (5, 8)]}"#).unwrap();
+        assert_eq!(parse(&m, &to_text(&v)).unwrap(), v);
     }
 
     #[test]
