@@ -40,6 +40,86 @@ pub fn lightness_exact(y: f64) -> f64 {
     }
 }
 
+/// The sRGB (D65) → CIE XYZ matrix on linear channels (IEC 61966-2-1).
+pub const SRGB_TO_XYZ: [[f64; 3]; 3] = [
+    [0.412_456_4, 0.357_576_1, 0.180_437_5],
+    LUMA,
+    [0.019_333_9, 0.119_192_0, 0.950_304_1],
+];
+
+/// The D65 reference white of CIELAB (`Y` = 1).
+pub const D65_WHITE: [f64; 3] = [0.950_47, 1.0, 1.088_83];
+
+/// CIELAB's `f(t)`: the cube root above `(6/29)³`, a line below.
+fn lab_f(t: f64) -> f64 {
+    const EPS: f64 = 216.0 / 24389.0;
+    const KAPPA: f64 = 24389.0 / 27.0;
+    if t > EPS {
+        t.cbrt()
+    } else {
+        (KAPPA * t + 16.0) / 116.0
+    }
+}
+
+/// Exact CIELAB `(L*, a*, b*)` (D65) of linear-light RGB in [0, 1].
+pub fn linear_to_lab(rgb: [f64; 3]) -> [f64; 3] {
+    let m = SRGB_TO_XYZ;
+    let xyz = [0, 1, 2].map(|r| m[r][0] * rgb[0] + m[r][1] * rgb[1] + m[r][2] * rgb[2]);
+    let f = [0, 1, 2].map(|c| lab_f(xyz[c] / D65_WHITE[c]));
+    [116.0 * f[1] - 16.0, 500.0 * (f[0] - f[1]), 200.0 * (f[1] - f[2])]
+}
+
+/// Exact CIELAB `(L*, a*, b*)` (D65) of sRGB-encoded values in [0, 1].
+pub fn srgb_to_lab(rgb: [f64; 3]) -> [f64; 3] {
+    linear_to_lab(rgb.map(srgb_to_linear))
+}
+
+/// CIELAB `(L*, a*, b*)` of every pixel, in the units of the definition
+/// (`L*` 0–100), computed in `f64` from exact transfer-curve tables.
+pub fn lab_image(img: &RgbImage, ctx: &EvalCtx<'_>) -> Result<Raster<[f32; 3]>, NodeError> {
+    fn run<P: Sync>(
+        src: &Raster<P>,
+        linear: impl Fn(&P) -> [f64; 3] + Sync,
+        ctx: &EvalCtx<'_>,
+    ) -> Result<Raster<[f32; 3]>, NodeError> {
+        let (w, h) = src.size();
+        let mut out = vec![[0f32; 3]; w * h];
+        let cancelled = std::sync::atomic::AtomicBool::new(false);
+        out.par_chunks_mut(CHUNK)
+            .zip(src.data().par_chunks(CHUNK))
+            .for_each(|(dst, s)| {
+                if ctx.check_cancelled().is_err() {
+                    cancelled.store(true, std::sync::atomic::Ordering::Relaxed);
+                    return;
+                }
+                for (d, p) in dst.iter_mut().zip(s) {
+                    *d = linear_to_lab(linear(p)).map(|v| v as f32);
+                }
+            });
+        if cancelled.into_inner() {
+            return Err(NodeError::Cancelled);
+        }
+        Ok(Raster::from_vec(w, h, out).expect("one value per pixel"))
+    }
+    match img {
+        RgbImage::Srgb8(r) => {
+            let t = table8_linear();
+            run(r, |p| p.map(|c| t[c as usize]), ctx)
+        }
+        RgbImage::Srgb16(r) => {
+            let t = table16();
+            run(r, |p| p.map(|c| f64::from(t[c as usize])), ctx)
+        }
+        RgbImage::Linear(r) => run(r, |p| p.map(|c| f64::from(c.clamp(0.0, 1.0))), ctx),
+    }
+}
+
+/// The linear value of every 8-bit code, in `f64`.
+fn table8_linear() -> &'static [f64; 256] {
+    static T: OnceLock<[f64; 256]> = OnceLock::new();
+    T.get_or_init(|| std::array::from_fn(|v| srgb_to_linear(v as f64 / 255.0)))
+}
+
 /// `L*/100` from luminance, branch-free so it vectorises.
 #[inline(always)]
 fn lightness_fast(y: f32) -> f32 {
@@ -261,6 +341,38 @@ mod tests {
                 .sum();
             let exact = lightness_exact(y);
             assert!((f64::from(g) * 100.0 - exact).abs() < 1e-3, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn lab_oracle_values() {
+        // Reference values (D65, sRGB; the last one computed independently in Python).
+        let cases = [
+            ([255u8, 0, 0], [53.24, 80.09, 67.20]),
+            ([0, 255, 0], [87.73, -86.18, 83.18]),
+            ([0, 0, 255], [32.30, 79.19, -107.86]),
+            ([255, 255, 255], [100.0, 0.0, 0.0]),
+            ([0, 0, 0], [0.0, 0.0, 0.0]),
+            ([128, 64, 200], [41.885, 53.523, -60.358]),
+        ];
+        let px: Vec<[u8; 3]> = cases.iter().map(|c| c.0).collect();
+        let cancel = CancelToken::new();
+        let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+        let lab = lab_image(&rgb8(&px), &ctx).unwrap();
+        for ((p, want), got) in cases.iter().zip(lab.data()) {
+            for c in 0..3 {
+                assert!(
+                    (f64::from(got[c]) - want[c]).abs() < 0.02,
+                    "{p:?}: {got:?} vs {want:?}"
+                );
+            }
+            let exact = srgb_to_lab(p.map(|v| f64::from(v) / 255.0));
+            assert!((exact[0] - f64::from(got[0])).abs() < 1e-3);
+        }
+        // L* agrees with the lightness node.
+        let l = run(rgb8(&px));
+        for (g, lab) in l.iter().zip(lab.data()) {
+            assert!((g * 100.0 - lab[0]).abs() < 1e-3);
         }
     }
 

@@ -22,9 +22,11 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod auto_segment;
 pub mod check;
 pub mod detail;
 pub mod export_stl;
+pub mod filter;
 pub mod lab_lightness;
 pub mod load_image;
 pub mod load_labels;
@@ -33,6 +35,7 @@ pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+pub mod seg_metrics;
 pub mod svg_labels;
 pub mod testing;
 pub mod value;
@@ -50,6 +53,7 @@ pub const ALL: &[&dyn Node] = &[
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
     &svg_labels::SvgLabels,
+    &auto_segment::AutoSegment,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
