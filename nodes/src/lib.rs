@@ -36,6 +36,7 @@ pub mod resample;
 pub mod save_height;
 pub mod scene;
 pub mod seg_metrics;
+pub mod snap_outline;
 pub mod svg_labels;
 pub mod testing;
 pub mod value;
@@ -54,6 +55,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_labels::LoadLabels,
     &svg_labels::SvgLabels,
     &auto_segment::AutoSegment,
+    &snap_outline::SnapOutline,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
