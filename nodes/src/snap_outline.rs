@@ -403,6 +403,9 @@ pub fn snap_svg(
     let (snapped, mut report) = snap_doc(&doc, gray, &frozen, p, ctx)?;
     let mut edits: Vec<(std::ops::Range<usize>, String)> = Vec::new();
     for (shape, polys) in doc.shapes.iter().zip(&snapped) {
+        if frozen.contains(&shape.name) || frozen.contains(&shape.element_id) {
+            continue; // kept byte for byte
+        }
         let Some(el) = xml
             .descendants()
             .find(|n| n.is_element() && n.attribute("id") == Some(shape.element_id.as_str()))

@@ -286,3 +286,91 @@ fn the_node_takes_the_paintings_size_and_reports_ignored_parts() {
     assert_eq!(l.raster.row(0), &[1, 1, 1, 1, 2, 2, 2, 2]);
     assert!(matches!(out.stats.get("ignored"), Some(Stat::Text(t)) if t.contains("script")));
 }
+
+/// The shipped Tabitha segmentation (`graphs/tabitha_segments.svg`, snapped
+/// with `snap_outline` from `graphs/tabitha_segments_coarse.svg`) renders at
+/// the fresco's size with every named segment present and sizeable, and the
+/// main plane reaching the bottom edge.
+#[test]
+fn the_tabitha_segmentation_renders_to_a_sound_label_map() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let (w, h) = image::ImageReader::open(format!("{root}/assets/paintings/masolino_tabitha.jpeg"))
+        .unwrap()
+        .into_dimensions()
+        .unwrap();
+    let (w, h) = (w as usize, h as usize);
+    assert_eq!((w, h), (2112, 1080));
+    let render = |file: &str| {
+        let bytes = std::fs::read(format!("{root}/graphs/{file}")).unwrap();
+        let doc = parse_svg(&bytes).unwrap();
+        assert!(doc.ignored.is_empty(), "{:?}", doc.ignored);
+        let (size, sxy) = raster_fit(doc.size, Some((w, h)), 1.0, &Limits::default()).unwrap();
+        let (l, hidden) = rasterize_doc(&doc, size, sxy);
+        assert!(hidden.is_empty(), "{file}: hidden {hidden:?}");
+        l
+    };
+    let l = render("tabitha_segments.svg");
+    let names = [
+        "sky",
+        "background_buildings",
+        "background_buildings_left_side",
+        "background_buildings_right_side",
+        "piazza",
+        "loggia_left_wall",
+        "loggia_left_bay_1",
+        "loggia_left_bay_2",
+        "loggia_left_bay_3",
+        "portico_upper_side",
+        "portico_upper_front",
+        "portico_ceiling",
+        "portico_back_wall",
+        "portico_door_panel",
+        "portico_right_wall",
+        "portico_floor",
+        "portico_column_back",
+        "distant_figures_left",
+        "distant_figure_with_child",
+        "distant_woman_veiled",
+        "mourner_purple_elder",
+        "mourner_red_elder",
+        "mourner_blue_turban",
+        "tabitha_bed",
+        "cloth_on_floor",
+        "tabitha",
+        "mourner_blue_right_edge",
+        "young_man_left",
+        "young_man_right",
+        "st_john_right",
+        "st_peter_right",
+        "portico_column_front",
+        "st_john_left",
+        "st_peter_left",
+        "cripple",
+    ];
+    let mut count = vec![0usize; l.segments.len() + 1];
+    for &v in l.raster.data() {
+        count[v as usize] += 1;
+    }
+    assert_eq!(count[0], 0, "every pixel belongs to a segment");
+    for name in names {
+        let s = l.find(name).unwrap_or_else(|| panic!("segment {name} is missing"));
+        assert!(count[s.label as usize] >= 2000, "{name}: {} px", count[s.label as usize]);
+    }
+    assert_eq!(l.segments.len(), names.len());
+    let piazza = l.find("piazza").unwrap().label;
+    let bottom = l.raster.row(h - 1);
+    assert!(bottom.iter().filter(|&&v| v == piazza).count() > w / 4);
+    // Snapping moved outlines, not whole segments: each keeps most of its
+    // coarse area (intersection over union with the hand-drawn version).
+    let coarse = render("tabitha_segments_coarse.svg");
+    for name in names {
+        let (a, b) = (l.find(name).unwrap().label, coarse.find(name).unwrap().label);
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (&x, &y) in l.raster.data().iter().zip(coarse.raster.data()) {
+            inter += usize::from(x == a && y == b);
+            union += usize::from(x == a || y == b);
+        }
+        let iou = inter as f64 / union as f64;
+        assert!(iou > 0.85, "{name}: IoU with the coarse outline {iou:.3}");
+    }
+}
