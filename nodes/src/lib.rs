@@ -14,8 +14,11 @@
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
-//!   [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`svg_labels`], [`auto_segment`],
+//!   [`snap_outline`] (with the livewire core the editor uses),
+//!   [`segment_ops`], [`detail`], [`save_height`], [`export_stl`].
+//! - Shared helpers: [`check`] (sizes that must match), [`filter`] (Gaussian
+//!   blur), [`seg_metrics`] (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -36,6 +39,7 @@ pub mod resample;
 pub mod save_height;
 pub mod scene;
 pub mod seg_metrics;
+pub mod segment_ops;
 pub mod snap_outline;
 pub mod svg_labels;
 pub mod testing;
@@ -56,6 +60,7 @@ pub const ALL: &[&dyn Node] = &[
     &svg_labels::SvgLabels,
     &auto_segment::AutoSegment,
     &snap_outline::SnapOutline,
+    &segment_ops::SegmentOpsNode,
     &detail::Detail,
     &save_height::SaveHeight,
     &export_stl::ExportStl,

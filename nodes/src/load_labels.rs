@@ -7,6 +7,9 @@
 //! and are named after their value (`gray37`, `#ff8000`) so annotations can
 //! refer to them. An optional "unlabelled" value maps to label 0. At a
 //! preview scale the map is downsampled by nearest neighbour, never blended.
+//! When the optional `like` input (the painting) is connected, a label image
+//! of another size is a clear error instead of segments that silently cut
+//! across the wrong pixels.
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -14,6 +17,7 @@ use std::sync::Arc;
 
 use image::{DynamicImage, ImageReader};
 
+use crate::check::same_size;
 use crate::node::{
     EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
     Role, SourceFile, param_error,
@@ -181,6 +185,12 @@ pub fn scale_labels(labels: Labels, scale: f64) -> Labels {
 /// The `load_labels` node.
 pub struct LoadLabels;
 
+const INPUTS: &[PortSpec] = &[PortSpec::optional(
+    "like",
+    PortType::Rgb,
+    "the painting, to check that the label image has its size",
+)];
+
 const OUTPUTS: &[PortSpec] = &[PortSpec::new(
     "labels",
     PortType::Labels,
@@ -219,7 +229,7 @@ impl Node for LoadLabels {
         Role::Source
     }
     fn inputs(&self) -> &'static [PortSpec] {
-        &[]
+        INPUTS
     }
     fn outputs(&self) -> &'static [PortSpec] {
         OUTPUTS
@@ -229,7 +239,7 @@ impl Node for LoadLabels {
     }
     fn eval(
         &self,
-        _inputs: &Inputs<'_>,
+        inputs: &Inputs<'_>,
         params: &Params<'_>,
         ctx: &EvalCtx<'_>,
     ) -> Result<Outputs, NodeError> {
@@ -239,6 +249,9 @@ impl Node for LoadLabels {
             &ctx.limits,
         )?;
         let labels = scale_labels(labels, ctx.scale);
+        if let Some(like) = inputs.rgb_opt("like")? {
+            same_size("labels", labels.raster.size(), "like", like.size())?;
+        }
         let n = labels.segments.len() as i64;
         Ok(Outputs::new(vec![Value::Labels(Arc::new(labels))]).with_stat("segments", Stat::Int(n)))
     }
@@ -297,6 +310,50 @@ mod tests {
         let img = image::GrayImage::from_fn(2, 1, |_, _| image::Luma([0]));
         let e = decode_labels(&file_of(img.into()), "#000000", &Limits::default()).unwrap_err();
         assert!(e.to_string().contains("label image is gray"), "{e}");
+    }
+
+    #[test]
+    fn sixteen_bit_rgb_colours_keep_full_values() {
+        let colours = [[65535u16, 0, 0], [0, 0, 0], [256, 512, 1024], [65535, 0, 0]];
+        let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(4, 1, |x, _| {
+            image::Rgb(colours[x as usize])
+        });
+        let l = decode_labels(
+            &file_of(DynamicImage::ImageRgb16(img)),
+            "#000000",
+            &Limits::default(),
+        )
+        .unwrap();
+        assert_eq!(l.raster.data(), &[2, 0, 1, 2]);
+        assert_eq!(l.name_of(1), Some("#010002000400"));
+        assert_eq!(l.name_of(2), Some("#ffff00000000"));
+    }
+
+    #[test]
+    fn a_label_image_of_another_size_than_the_painting_is_refused() {
+        use crate::node::{CancelToken, ParamValue};
+        use crate::value::RgbImage;
+        let img = image::GrayImage::from_fn(4, 4, |x, _| image::Luma([x as u8]));
+        let mut files = BTreeMap::new();
+        files.insert("path".to_string(), file_of(img.into()));
+        let values = vec![
+            ParamValue::Text("labels.png".into()),
+            ParamValue::Text(String::new()),
+        ];
+        let cancel = CancelToken::new();
+        let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+        let run = |w: usize, h: usize| {
+            let painting = Value::Rgb(Arc::new(RgbImage::Srgb8(Raster::filled(w, h, [0u8; 3]))));
+            let inputs = vec![Some(painting)];
+            LoadLabels.eval(
+                &Inputs::new(INPUTS, &inputs),
+                &Params::new(PARAMS, &values, &files),
+                &ctx,
+            )
+        };
+        assert!(run(4, 4).is_ok());
+        let e = run(8, 6).unwrap_err().to_string();
+        assert!(e.contains("`labels` is 4x4") && e.contains("`like` is 8x6"), "{e}");
     }
 
     #[test]

@@ -130,9 +130,10 @@ mod tests {
     #[test]
     fn undersegmentation_counts_the_smaller_side_of_leaks() {
         let t = halves(10, 6, 5);
-        // Region 2 leaks 2 columns (12 px) into segment 1.
+        // Region 2 leaks 2 columns (12 px) into segment 1: counted once for
+        // segment 1 (min(12, 30)) and once for segment 2 (min(30, 12)).
         let s = halves(10, 6, 3);
-        assert!((undersegmentation_error(&s, &t) - 12.0 / 60.0).abs() < 1e-12);
+        assert!((undersegmentation_error(&s, &t) - 24.0 / 60.0).abs() < 1e-12);
         // Over-segmentation costs nothing.
         let over = Raster::from_fn(10, 6, |x, y| (x + 10 * y) as u32);
         assert_eq!(undersegmentation_error(&over, &t), 0.0);
