@@ -82,14 +82,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 }
 
 /// False colours at 50 % over the painting, outlines dark, at `scale`.
-fn overlay(svg: &str, img: &RgbImage, scale: f64, png: &str) -> Result<(), Box<dyn std::error::Error>> {
+fn overlay(
+    svg: &str,
+    img: &RgbImage,
+    scale: f64,
+    png: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
     let RgbImage::Srgb8(r) = img else {
         return Err("expects an 8-bit painting".into());
     };
     let doc = parse_svg(svg.as_bytes())?;
     let (w, h) = r.size();
-    let (ow, oh) = ((w as f64 * scale).round() as usize, (h as f64 * scale).round() as usize);
-    let (labels, _) = rasterize_doc(&doc, (ow, oh), (ow as f64 / doc.size.0, oh as f64 / doc.size.1));
+    let (ow, oh) = (
+        (w as f64 * scale).round() as usize,
+        (h as f64 * scale).round() as usize,
+    );
+    let (labels, _) = rasterize_doc(
+        &doc,
+        (ow, oh),
+        (ow as f64 / doc.size.0, oh as f64 / doc.size.1),
+    );
     let colour = |l: u32| {
         // Evenly spread hues (golden angle), fixed saturation and value.
         let hue = (f64::from(l) * 137.508).rem_euclid(360.0) / 60.0;

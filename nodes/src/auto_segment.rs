@@ -82,9 +82,9 @@ fn edge_weights(lab: &Raster<[f32; 3]>) -> Vec<u16> {
                 for (d, &(dx, dy)) in DIRS.iter().enumerate() {
                     let (nx, ny) = (x as isize + dx, y as isize + dy);
                     if let Some(n) = lab.get(nx, ny) {
-                        let e = ((p[0] - n[0]).powi(2) + (p[1] - n[1]).powi(2)
-                            + (p[2] - n[2]).powi(2))
-                        .sqrt();
+                        let e =
+                            ((p[0] - n[0]).powi(2) + (p[1] - n[1]).powi(2) + (p[2] - n[2]).powi(2))
+                                .sqrt();
                         row[4 * x + d] = (e * QUANT).round().min(f32::from(NO_EDGE - 1)) as u16;
                     }
                 }
@@ -221,8 +221,7 @@ pub fn felzenszwalb(
             for &e in chunk {
                 let (a, b) = ends(e);
                 let (ra, rb) = (f.find(a), f.find(b));
-                if ra != rb && (f.size[ra as usize] < min_size || f.size[rb as usize] < min_size)
-                {
+                if ra != rb && (f.size[ra as usize] < min_size || f.size[rb as usize] < min_size) {
                     f.union(ra, rb);
                 }
             }

@@ -37,6 +37,9 @@ mod tests {
         assert!(same_size("labels", (4, 3), "gray", (4, 3)).is_ok());
         let e = same_size("labels", (4, 3), "gray", (3, 4)).unwrap_err();
         let m = e.to_string();
-        assert!(m.contains("`labels` is 4x3") && m.contains("`gray` is 3x4"), "{m}");
+        assert!(
+            m.contains("`labels` is 4x3") && m.contains("`gray` is 3x4"),
+            "{m}"
+        );
     }
 }

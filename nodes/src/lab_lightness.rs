@@ -66,7 +66,11 @@ pub fn linear_to_lab(rgb: [f64; 3]) -> [f64; 3] {
     let m = SRGB_TO_XYZ;
     let xyz = [0, 1, 2].map(|r| m[r][0] * rgb[0] + m[r][1] * rgb[1] + m[r][2] * rgb[2]);
     let f = [0, 1, 2].map(|c| lab_f(xyz[c] / D65_WHITE[c]));
-    [116.0 * f[1] - 16.0, 500.0 * (f[0] - f[1]), 200.0 * (f[1] - f[2])]
+    [
+        116.0 * f[1] - 16.0,
+        500.0 * (f[0] - f[1]),
+        200.0 * (f[1] - f[2]),
+    ]
 }
 
 /// Exact CIELAB `(L*, a*, b*)` (D65) of sRGB-encoded values in [0, 1].

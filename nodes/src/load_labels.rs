@@ -353,7 +353,10 @@ mod tests {
         };
         assert!(run(4, 4).is_ok());
         let e = run(8, 6).unwrap_err().to_string();
-        assert!(e.contains("`labels` is 4x4") && e.contains("`like` is 8x6"), "{e}");
+        assert!(
+            e.contains("`labels` is 4x4") && e.contains("`like` is 8x6"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -14,8 +14,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use crate::node::{
-    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, ParamValue, Params,
-    PortSpec, param_error,
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, ParamValue, Params, PortSpec,
+    param_error,
 };
 use crate::raster::Raster;
 use crate::value::{Labels, PortType, Segment, Stat, Value};
@@ -157,7 +157,10 @@ pub fn segment_ops(labels: &Labels, ops: &SegmentOps) -> Result<(Labels, OpsRepo
     let mut report = OpsReport::default();
     let mut map: Vec<u32> = (0..=labels.max_label()).collect();
     for (from, to) in &ops.merge {
-        let a = labels.find(from).ok_or_else(|| unknown(labels, from))?.label;
+        let a = labels
+            .find(from)
+            .ok_or_else(|| unknown(labels, from))?
+            .label;
         let b = labels.find(to).ok_or_else(|| unknown(labels, to))?.label;
         map[a as usize] = b;
         report.merged += 1;
@@ -194,7 +197,13 @@ pub fn segment_ops(labels: &Labels, ops: &SegmentOps) -> Result<(Labels, OpsRepo
         .collect();
     if !ops.relabel {
         let segments = kept.into_iter().cloned().collect();
-        return Ok((Labels { raster: r, segments }, report));
+        return Ok((
+            Labels {
+                raster: r,
+                segments,
+            },
+            report,
+        ));
     }
     let mut new = vec![0u32; map.len()];
     let segments: Vec<Segment> = kept
@@ -211,7 +220,13 @@ pub fn segment_ops(labels: &Labels, ops: &SegmentOps) -> Result<(Labels, OpsRepo
     for v in r.data_mut() {
         *v = new[*v as usize];
     }
-    Ok((Labels { raster: r, segments }, report))
+    Ok((
+        Labels {
+            raster: r,
+            segments,
+        },
+        report,
+    ))
 }
 
 /// The `segment_ops` node.
@@ -295,8 +310,8 @@ impl Node for SegmentOpsNode {
         let ops = SegmentOps {
             merge,
             fill_holes: params.bool("fill_holes")?,
-            min_piece_px: (params.float("remove_specks_frac")? * labels.raster.len() as f64)
-                .round() as usize,
+            min_piece_px: (params.float("remove_specks_frac")? * labels.raster.len() as f64).round()
+                as usize,
             relabel: params.bool("relabel")?,
         };
         let (out, r) = segment_ops(labels, &ops)?;
@@ -341,7 +356,10 @@ mod tests {
         let mut ops = SegmentOps::default();
         ops.merge.insert("st_peter".into(), "segment_1".into());
         let e = segment_ops(&l, &ops).unwrap_err().to_string();
-        assert!(e.contains("\"st_peter\"") && e.contains("segment_1, segment_2"), "{e}");
+        assert!(
+            e.contains("\"st_peter\"") && e.contains("segment_1, segment_2"),
+            "{e}"
+        );
     }
 
     #[test]

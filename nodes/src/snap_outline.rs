@@ -114,7 +114,11 @@ pub fn simplify_closed(pts: &[[f64; 2]], tol: f64) -> Vec<[f64; 2]> {
     let mut keep = vec![false; n];
     keep[0] = true;
     keep[far] = true;
-    let ring: Vec<[f64; 2]> = pts.iter().chain(std::iter::once(&pts[0])).copied().collect();
+    let ring: Vec<[f64; 2]> = pts
+        .iter()
+        .chain(std::iter::once(&pts[0]))
+        .copied()
+        .collect();
     dp(&ring, 0, far, tol, &mut keep);
     let mut keep_ring = vec![false; n + 1];
     dp(&ring, far, n, tol, &mut keep_ring);
@@ -202,6 +206,9 @@ fn kept_edges(
         .collect()
 }
 
+/// The polygons of one shape, each a list of points.
+pub type ShapePolygons = Vec<Vec<[f64; 2]>>;
+
 /// What snapping did, for statistics.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SnapReport {
@@ -224,7 +231,7 @@ pub fn snap_doc(
     frozen: &BTreeSet<String>,
     p: &SnapParams,
     ctx: &EvalCtx<'_>,
-) -> Result<(Vec<Vec<Vec<[f64; 2]>>>, SnapReport), NodeError> {
+) -> Result<(Vec<ShapePolygons>, SnapReport), NodeError> {
     let size = gray.size();
     let sxy = (size.0 as f64 / doc.size.0, size.1 as f64 / doc.size.1);
     // Shape order, not names, decides what hides what: paint each shape's index.
@@ -416,8 +423,10 @@ pub fn snap_svg(
         };
         let tag = el.tag_name().name();
         let attr = if tag == "path" { "d" } else { "points" };
-        let simplified: Vec<Vec<[f64; 2]>> =
-            polys.iter().map(|q| simplify_closed(q, simplify_px)).collect();
+        let simplified: Vec<Vec<[f64; 2]>> = polys
+            .iter()
+            .map(|q| simplify_closed(q, simplify_px))
+            .collect();
         match (
             el.attributes().find(|a| a.name() == attr),
             geometry_text(tag, &simplified, shape.to_document),

@@ -284,10 +284,7 @@ fn collect(
                          (e.g. Inkscape's Path > Simplify) or split the file"
                     ));
                 }
-                let closed = p
-                    .data()
-                    .segments()
-                    .any(|s| matches!(s, PathSegment::Close));
+                let closed = p.data().segments().any(|s| matches!(s, PathSegment::Close));
                 // A line (two points per subpath) encloses nothing, fill or not.
                 let has_area = p.data().points().len() >= 3 && {
                     let b = p.data().bounds();
@@ -392,6 +389,9 @@ pub fn compact_labels(mut raster: Raster<u32>, names: &[String]) -> (Labels, Vec
     (Labels { raster, segments }, hidden)
 }
 
+/// A raster size `(width, height)` and the document-to-raster scale `(sx, sy)`.
+pub type RasterFit = ((usize, usize), (f64, f64));
+
 /// The raster size and the document-to-raster scale for `doc`: the size of
 /// `like` when given (the aspect ratios must agree), else the document's
 /// own size at preview `scale`.
@@ -400,7 +400,7 @@ pub fn raster_fit(
     like: Option<(usize, usize)>,
     scale: f64,
     limits: &Limits,
-) -> Result<((usize, usize), (f64, f64)), String> {
+) -> Result<RasterFit, String> {
     let (dw, dh) = doc_size;
     if !(dw >= 1.0 && dh >= 1.0 && dw.is_finite() && dh.is_finite()) {
         return Err(format!(
@@ -563,8 +563,8 @@ impl Node for SvgLabels {
             same_size("labels", labels.raster.size(), "like", like)?;
         }
         let n = labels.segments.len() as i64;
-        let out = Outputs::new(vec![Value::Labels(Arc::new(labels))])
-            .with_stat("segments", Stat::Int(n));
+        let out =
+            Outputs::new(vec![Value::Labels(Arc::new(labels))]).with_stat("segments", Stat::Int(n));
         Ok(report.add_stats(out))
     }
 }

@@ -259,7 +259,9 @@ mod tests {
         let e = parse(&k, "[(1, 2), (3)]").unwrap_err();
         assert!(e.contains("point 1"), "{e}");
         assert!(parse(&k, "(1, 2)").is_err());
-        let m = ParamKind::Map { value: &ParamKind::Points };
+        let m = ParamKind::Map {
+            value: &ParamKind::Points,
+        };
         let v = parse(&m, r#"{"st_peter": [(0, 0), (10, 0), (5, 8)]}"#).unwrap();
         assert_eq!(parse(&m, &to_text(&v)).unwrap(), v);
     }

@@ -73,8 +73,15 @@ fn synthetic_rooms_meet_recall_and_undersegmentation_targets() {
         // Not a trivial over-segmentation either.
         assert!(l.segments.len() <= 5 * truth_n, "{report}");
     }
-    eprintln!("{report}mean recall {:.3}, mean UE {:.4}", sum_br / n, sum_ue / n);
-    assert!(fails.is_empty(), "scenes {fails:?} miss a target:\n{report}");
+    eprintln!(
+        "{report}mean recall {:.3}, mean UE {:.4}",
+        sum_br / n,
+        sum_ue / n
+    );
+    assert!(
+        fails.is_empty(),
+        "scenes {fails:?} miss a target:\n{report}"
+    );
 }
 
 #[test]

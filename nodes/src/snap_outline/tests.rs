@@ -186,7 +186,13 @@ fn densify(poly: &[[f64; 2]]) -> Vec<[f64; 2]> {
 /// would draw it: the mask's outline traced along 720 rays from the centroid,
 /// vertices chosen greedily where the polygon is farthest from the outline,
 /// each then moved by up to `jitter` px in a random direction.
-fn coarse_polygon(labels: &Raster<u32>, label: u32, n: usize, jitter: f64, seed: u64) -> Vec<[f64; 2]> {
+fn coarse_polygon(
+    labels: &Raster<u32>,
+    label: u32,
+    n: usize,
+    jitter: f64,
+    seed: u64,
+) -> Vec<[f64; 2]> {
     let (w, h) = labels.size();
     let (mut sx, mut sy, mut c) = (0.0, 0.0, 0.0);
     for y in 0..h {
@@ -313,9 +319,11 @@ fn snap_svg_rewrites_polygons_and_keeps_everything_else() {
 <polygon id="box" data-plane="frontal" fill="#f00" points="17,13 40,17 63,12 57,30 62,48 38,43 18,47 23,29"/>
 <polygon id="frozen_one" data-snap="false" points="1,1 9,1 9,9"/>"##,
     );
-    let (out, report) =
-        ctx_run(|c| snap_svg(&text, &g, &BTreeSet::new(), &PX, 0.5, c)).unwrap();
-    assert!(out.contains(r##"data-plane="frontal" fill="#f00""##), "{out}");
+    let (out, report) = ctx_run(|c| snap_svg(&text, &g, &BTreeSet::new(), &PX, 0.5, c)).unwrap();
+    assert!(
+        out.contains(r##"data-plane="frontal" fill="#f00""##),
+        "{out}"
+    );
     assert!(out.contains(r#"points="1,1 9,1 9,9""#), "{out}");
     assert!(out.contains("<title>t</title>"));
     assert_eq!(report.unchanged, vec!["bg".to_string()]);
@@ -338,15 +346,21 @@ fn hidden_and_border_edges_are_not_snapped() {
 <polygon id="over" points="40,0 80,0 80,60 40,60"/>"#,
     );
     let doc = parse_svg(text.as_bytes()).unwrap();
-    let (snapped, report) =
-        ctx_run(|c| snap_doc(&doc, &g, &BTreeSet::new(), &PX, c)).unwrap();
+    let (snapped, report) = ctx_run(|c| snap_doc(&doc, &g, &BTreeSet::new(), &PX, c)).unwrap();
     // frame: 4 border edges; under: top/right/bottom mostly hidden or not, left visible.
-    assert_eq!(snapped[0][0], vec![[0.0, 0.0], [80.0, 0.0], [80.0, 60.0], [0.0, 60.0]]);
+    assert_eq!(
+        snapped[0][0],
+        vec![[0.0, 0.0], [80.0, 0.0], [80.0, 60.0], [0.0, 60.0]]
+    );
     assert_eq!(snapped[2][0][0], [40.0, 0.0]);
     assert!(report.edges_kept >= 4 + 1 + 3, "{report:?}");
     // The visible left edge of `under` moved onto the rectangle's edge (x = 20).
     // (Its two left vertices stay put: their other edges are kept.)
-    let left: Vec<_> = snapped[1][0].iter().filter(|p| p[0] < 30.0).skip(2).collect();
+    let left: Vec<_> = snapped[1][0]
+        .iter()
+        .filter(|p| p[0] < 30.0)
+        .skip(2)
+        .collect();
     assert!(left.iter().all(|p| (p[0] - 20.0).abs() <= 1.0), "{left:?}");
 }
 
@@ -396,7 +410,10 @@ fn the_node_snaps_svg_shapes_and_polygon_parameters() {
 fn a_polygon_with_too_few_points_is_a_clear_error() {
     let g = Arc::new(square(20, 20, [5, 15, 5, 15]));
     let mut polys = BTreeMap::new();
-    polys.insert("x".to_string(), ParamValue::Points(vec![[1.0, 1.0], [5.0, 5.0]]));
+    polys.insert(
+        "x".to_string(),
+        ParamValue::Points(vec![[1.0, 1.0], [5.0, 5.0]]),
+    );
     let values = vec![
         ParamValue::Text(String::new()),
         ParamValue::Map(polys),

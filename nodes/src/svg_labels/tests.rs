@@ -146,7 +146,11 @@ fn view_box_and_like_input_scale_onto_the_painting() {
     let (size, sxy) = raster_fit(doc.size, Some((20, 10)), 0.5, &Limits::default()).unwrap();
     assert_eq!(size, (20, 10));
     let l = rasterize_doc(&doc, size, sxy).0;
-    let want = expect(20, 10, &[&|x, y| (5.0..15.0).contains(&x) && (2.0..6.0).contains(&y)]);
+    let want = expect(
+        20,
+        10,
+        &[&|x, y| (5.0..15.0).contains(&x) && (2.0..6.0).contains(&y)],
+    );
     assert_eq!(l.raster, want);
     // Without `like`, the document's own size at the preview scale.
     let (size, _) = raster_fit((40.0, 20.0), None, 0.25, &Limits::default()).unwrap();
@@ -155,7 +159,13 @@ fn view_box_and_like_input_scale_onto_the_painting() {
 
 #[test]
 fn a_painting_of_another_shape_is_refused() {
-    let e = raster_fit((2112.0, 1080.0), Some((1000, 1000)), 1.0, &Limits::default()).unwrap_err();
+    let e = raster_fit(
+        (2112.0, 1080.0),
+        Some((1000, 1000)),
+        1.0,
+        &Limits::default(),
+    )
+    .unwrap_err();
     assert!(e.contains("2112x1080") && e.contains("1000x1000"), "{e}");
 }
 
@@ -202,7 +212,10 @@ fn scripts_and_external_references_are_ignored_never_fetched() {
     let notes = doc.ignored.join("; ");
     assert!(notes.contains("2 script"), "{notes}");
     assert!(notes.contains("external reference(s)"), "{notes}");
-    assert!(notes.contains("other.svg") && notes.contains("secret.png"), "{notes}");
+    assert!(
+        notes.contains("other.svg") && notes.contains("secret.png"),
+        "{notes}"
+    );
     let (size, sxy) = raster_fit(doc.size, None, 1.0, &Limits::default()).unwrap();
     let l = rasterize_doc(&doc, size, sxy).0;
     assert_eq!(l.segments.len(), 1);
@@ -226,7 +239,11 @@ fn a_million_vertex_path_is_refused_quickly() {
     d.push_str("M 0 0");
     for i in 0..1_000_000u32 {
         let t = f64::from(i) * 1e-3;
-        d.push_str(&format!(" L {:.2} {:.2}", 50.0 + 40.0 * t.cos(), 50.0 + 40.0 * t.sin()));
+        d.push_str(&format!(
+            " L {:.2} {:.2}",
+            50.0 + 40.0 * t.cos(),
+            50.0 + 40.0 * t.sin()
+        ));
     }
     d.push_str(" Z");
     let text = svg(100, 100, &format!(r#"<path id="big" d="{d}"/>"#));
@@ -353,8 +370,14 @@ fn the_tabitha_segmentation_renders_to_a_sound_label_map() {
     }
     assert_eq!(count[0], 0, "every pixel belongs to a segment");
     for name in names {
-        let s = l.find(name).unwrap_or_else(|| panic!("segment {name} is missing"));
-        assert!(count[s.label as usize] >= 2000, "{name}: {} px", count[s.label as usize]);
+        let s = l
+            .find(name)
+            .unwrap_or_else(|| panic!("segment {name} is missing"));
+        assert!(
+            count[s.label as usize] >= 2000,
+            "{name}: {} px",
+            count[s.label as usize]
+        );
     }
     assert_eq!(l.segments.len(), names.len());
     let piazza = l.find("piazza").unwrap().label;
@@ -364,7 +387,10 @@ fn the_tabitha_segmentation_renders_to_a_sound_label_map() {
     // coarse area (intersection over union with the hand-drawn version).
     let coarse = render("tabitha_segments_coarse.svg");
     for name in names {
-        let (a, b) = (l.find(name).unwrap().label, coarse.find(name).unwrap().label);
+        let (a, b) = (
+            l.find(name).unwrap().label,
+            coarse.find(name).unwrap().label,
+        );
         let (mut inter, mut union) = (0usize, 0usize);
         for (&x, &y) in l.raster.data().iter().zip(coarse.raster.data()) {
             inter += usize::from(x == a && y == b);
