@@ -12,13 +12,14 @@
 //!   [`NodeError`].
 //! - [`value`]: the closed [`Value`] enum and [`PortType`]; [`raster`]: the
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
-//! - [`resample`]: preview-scale resampling shared by the source nodes.
+//! - [`resample`]: preview-scale resampling shared by the source nodes;
+//!   [`check`]: input checks shared by nodes (matching sizes).
 //! - One module per node, in pipeline order: [`load_image`],
 //!   [`lab_lightness`], [`load_labels`], [`svg_labels`], [`auto_segment`],
 //!   [`snap_outline`] (with the livewire core the editor uses),
-//!   [`segment_ops`], [`detail`], [`save_height`], [`export_stl`].
-//! - Shared helpers: [`check`] (sizes that must match), [`filter`] (Gaussian
-//!   blur), [`seg_metrics`] (boundary recall, under-segmentation error).
+//!   [`segment_ops`], [`detail`], [`blend`], [`save_height`], [`export_stl`].
+//! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
+//!   (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -26,6 +27,7 @@
 //! tests), then add one line to [`ALL`].
 
 pub mod auto_segment;
+pub mod blend;
 pub mod check;
 pub mod detail;
 pub mod export_stl;
@@ -62,6 +64,7 @@ pub const ALL: &[&dyn Node] = &[
     &snap_outline::SnapOutline,
     &segment_ops::SegmentOpsNode,
     &detail::Detail,
+    &blend::Blend,
     &save_height::SaveHeight,
     &export_stl::ExportStl,
 ];
