@@ -17,20 +17,25 @@
 //!   [`plane_geometry`]: per-segment geometry seen from the vanishing point,
 //!   shared by the scene nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`vanishing_point`],
-//!   [`classify_planes`], [`plane_tree`], [`plane_gradients`], [`detail`],
-//!   [`blend`], [`save_height`], [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`svg_labels`], [`auto_segment`],
+//!   [`snap_outline`] (with the livewire core the editor uses),
+//!   [`segment_ops`], [`vanishing_point`], [`classify_planes`], [`plane_tree`],
+//!   [`plane_gradients`], [`detail`], [`blend`], [`save_height`], [`export_stl`].
+//! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
+//!   (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod auto_segment;
 pub mod blend;
 pub mod check;
 pub mod classify_planes;
 pub mod detail;
 pub mod export_stl;
+pub mod filter;
 pub mod lab_lightness;
 pub mod load_image;
 pub mod load_labels;
@@ -44,6 +49,10 @@ pub mod save_height;
 pub mod scene;
 #[cfg(test)]
 mod scene_fixtures;
+pub mod seg_metrics;
+pub mod segment_ops;
+pub mod snap_outline;
+pub mod svg_labels;
 pub mod testing;
 pub mod value;
 pub mod vanishing_point;
@@ -60,6 +69,10 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &svg_labels::SvgLabels,
+    &auto_segment::AutoSegment,
+    &snap_outline::SnapOutline,
+    &segment_ops::SegmentOpsNode,
     &vanishing_point::VanishingPoint,
     &classify_planes::ClassifyPlanes,
     &plane_tree::PlaneTree,
