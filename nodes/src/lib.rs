@@ -14,11 +14,17 @@
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes;
 //!   [`check`]: input checks shared by nodes (matching sizes);
-//!   [`segments`]: dense per-segment numbering shared by the per-segment nodes.
+//!   [`plane_geometry`]: per-segment geometry seen from the vanishing point,
+//!   shared by the scene nodes; [`segments`]: dense per-segment numbering
+//!   shared by the volume nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`albedo`], [`primitives`],
-//!   [`inflate`], [`light`], [`detail`], [`blend`], [`save_height`],
-//!   [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`svg_labels`], [`auto_segment`],
+//!   [`snap_outline`] (with the livewire core the editor uses),
+//!   [`segment_ops`], [`albedo`], [`vanishing_point`], [`classify_planes`],
+//!   [`plane_tree`], [`plane_gradients`], [`primitives`], [`inflate`],
+//!   [`light`], [`detail`], [`blend`], [`save_height`], [`export_stl`].
+//! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
+//!   (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -26,24 +32,37 @@
 //! tests), then add one line to [`ALL`].
 
 pub mod albedo;
+pub mod auto_segment;
 pub mod blend;
 pub mod check;
+pub mod classify_planes;
 pub mod detail;
 pub mod export_stl;
+pub mod filter;
 pub mod inflate;
 pub mod lab_lightness;
 pub mod light;
 pub mod load_image;
 pub mod load_labels;
 pub mod node;
+pub mod plane_geometry;
+pub mod plane_gradients;
+pub mod plane_tree;
 pub mod primitives;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+#[cfg(test)]
+mod scene_fixtures;
+pub mod seg_metrics;
+pub mod segment_ops;
 pub mod segments;
+pub mod snap_outline;
+pub mod svg_labels;
 pub mod testing;
 pub mod value;
+pub mod vanishing_point;
 
 pub use node::{
     CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec,
@@ -57,7 +76,15 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &svg_labels::SvgLabels,
+    &auto_segment::AutoSegment,
+    &snap_outline::SnapOutline,
+    &segment_ops::SegmentOpsNode,
     &albedo::Albedo,
+    &vanishing_point::VanishingPoint,
+    &classify_planes::ClassifyPlanes,
+    &plane_tree::PlaneTree,
+    &plane_gradients::PlaneGradients,
     &primitives::Primitives,
     &inflate::Inflate,
     &light::Light,
