@@ -226,6 +226,8 @@ fn cancellation_stops_within_one_progress_step_and_keeps_the_cache_consistent() 
     add(&mut g, "slow", "t_slow");
     add(&mut g, "after", "t_sum");
     g.set_param("slow", "steps", ParamValue::Int(500)).unwrap();
+    g.set_param("slow", "count", ParamValue::Bool(true))
+        .unwrap();
     g.connect("before.out", "slow.a").unwrap();
     g.connect("slow.out", "after.a").unwrap();
     let engine = Engine::new(EngineConfig::default());

@@ -102,21 +102,29 @@ impl Node for TestFail {
     }
 }
 
-/// Steps `t_slow` has completed (across all tests in this binary: use one test).
+/// Steps completed by `t_slow` nodes whose `count` parameter is set (tests
+/// run in parallel, so only one test may set it).
 pub static SLOW_STEPS: AtomicUsize = AtomicUsize::new(0);
 
 /// `t_slow`: `steps` steps of 2 ms, reporting progress after each.
 pub struct TestSlow;
-const SLOW_PARAMS: &[ParamSpec] = &[ParamSpec {
-    name: "steps",
-    kind: ParamKind::Int {
-        default: 10,
-        min: 1,
-        max: 10_000,
-        unit: "",
+const SLOW_PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "steps",
+        kind: ParamKind::Int {
+            default: 10,
+            min: 1,
+            max: 10_000,
+            unit: "",
+        },
+        doc: "how many steps",
     },
-    doc: "how many steps",
-}];
+    ParamSpec {
+        name: "count",
+        kind: ParamKind::Bool { default: false },
+        doc: "count steps in SLOW_STEPS",
+    },
+];
 impl Node for TestSlow {
     fn kind(&self) -> &'static str {
         "t_slow"
@@ -146,10 +154,13 @@ impl Node for TestSlow {
         ctx: &EvalCtx<'_>,
     ) -> Result<Outputs, NodeError> {
         let n = p.int("steps")?;
+        let count = p.bool("count")?;
         for k in 0..n {
             ctx.progress(k as f32 / n as f32)?;
             std::thread::sleep(std::time::Duration::from_millis(2));
-            SLOW_STEPS.fetch_add(1, Ordering::SeqCst);
+            if count {
+                SLOW_STEPS.fetch_add(1, Ordering::SeqCst);
+            }
         }
         Ok(Outputs::new(vec![Value::Scalar(
             i.scalar_opt("a")?.copied().unwrap_or(0.0) + n as f64,
