@@ -359,7 +359,10 @@ fn fit_rectangle(region: &[u32], w: usize, mag: &[f32]) -> Option<LineSegment> {
     }
     let length = lmax - lmin + 1.0;
     let width = wmax - wmin + 1.0;
-    let density = core.len() as f64 / (length * width);
+    // Density over the area between the extreme pixel centres across (at
+    // least one pixel wide): a thin, ragged edge of a faint line (one or
+    // two pixels across) is not penalised for the half pixel each side.
+    let density = core.len() as f64 / (length * (width - 1.0).max(1.0));
     if length < MIN_ASPECT * width || density < MIN_DENSITY {
         return None;
     }
@@ -423,18 +426,21 @@ mod tests {
     fn a_circle_gives_only_short_chords() {
         // Region growing follows the outline for at most the arc over which
         // the orientation turns by 2τ (45°): at r = 70 px a chord of at most
-        // 2 r sin 22.5° = 54 px, plus the blur's spread.
+        // 2 r sin 22.5° = 54 px, plus the blur's spread. The segment lies
+        // between the arc and its chord, so its ends are within the arc's
+        // sagitta r (1 − cos 22.5°) = 5.3 px of the circle.
         let img = Raster::from_fn(200, 200, |x, y| {
             let r = (x as f32 + 0.5 - 100.0).hypot(y as f32 + 0.5 - 100.0);
             if r < 70.0 { 0.9 } else { 0.1 }
         });
         let segs = detect_segments(&img, 20.0);
         let chord = 2.0 * 70.0 * (std::f64::consts::PI / 8.0).sin();
+        let sagitta = 70.0 * (1.0 - (std::f64::consts::PI / 8.0).cos());
         for s in &segs {
             assert!(s.length() < chord + 4.0, "{s:?}");
             for e in [s.a, s.b] {
                 let r = (e[0] - 100.0).hypot(e[1] - 100.0);
-                assert!((r - 70.0).abs() < 4.0, "end {e:?} {r} from the centre");
+                assert!((r - 70.0).abs() < sagitta, "end {e:?} {r} from the centre");
             }
         }
     }

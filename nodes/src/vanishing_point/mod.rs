@@ -38,6 +38,9 @@ pub const ITERATIONS: usize = 4000;
 /// rejected: V may lie outside the picture, but a one-point perspective whose
 /// orthogonals are parallel has no usable V.
 pub const MAX_DISTANCE_DIAGONALS: f64 = 3.0;
+/// A segment supports V only when V lies at least this many image diagonals
+/// beyond its nearer end.
+pub const MIN_GAP_DIAGONALS: f64 = 0.01;
 
 /// Settings of the automatic estimate, lengths in pixels of the input.
 #[derive(Clone, Debug, PartialEq)]
@@ -94,8 +97,11 @@ pub fn auto_vanishing_point(
         inlier_deg: s.inlier_deg,
         exclude_deg: s.exclude_deg,
         min_length: s.min_length,
+        min_gap: MIN_GAP_DIAGONALS * diag,
         max_distance: MAX_DISTANCE_DIAGONALS * diag,
         centre: [w as f64 / 2.0, h as f64 / 2.0],
+        diagonal: diag,
+        bounds: Some([0.0, 0.0, w as f64, h as f64]),
         iterations: ITERATIONS,
     };
     let estimate = robust_vanishing_point(&kept, &settings).map_err(|e| match e {
@@ -335,6 +341,8 @@ impl Node for VanishingPoint {
                     stats.push(("usable", Stat::Int(e.usable as i64)));
                     stats.push(("inliers", Stat::Int(e.inliers as i64)));
                     stats.push(("rms_deg", Stat::Float(e.rms_deg)));
+                    stats.push(("support_diag", Stat::Float(e.support)));
+                    stats.push(("spread", Stat::Float(e.spread)));
                     let mut scene = Scene::new(size, e.point, e.confidence);
                     scene.notes.push(format!(
                         "vanishing point estimated from {} of {} usable line segments ({} \

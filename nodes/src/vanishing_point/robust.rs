@@ -1,35 +1,75 @@
 //! The vanishing point of a set of line segments: RANSAC over pairs of
-//! segments, then least squares over the inliers.
+//! segments, scored by how evenly the supporting segments surround the
+//! candidate, then least squares over the inliers.
 //!
 //! A segment supports a candidate point V when the angle between its
-//! direction and the direction from its midpoint to V is below a tolerance.
-//! In single-point perspective the orthogonals converge on V while the
-//! horizontals and verticals of the picture do not (they meet V only by
-//! accident), so segments within `exclude` of horizontal or vertical are left
-//! out before anything else. Hypotheses are intersections of two segments
-//! drawn with probability proportional to their length by a fixed-seed
-//! generator, so the result is the same on every run; the best one (largest
-//! inlier length) is refined by minimising Σ Lᵢ² (nᵢ·V − cᵢ)² over its inliers
-//! (nᵢ the unit normal of segment i, Lᵢ its length), re-selecting the inliers
-//! each time. A segment's direction is known to about one pixel over its
-//! length, so a short segment is an inlier within `max(tolerance, 1 px / L)`.
+//! direction and the direction from its midpoint to V is below a tolerance
+//! and V lies beyond the segment's ends (by at least `min_gap`: a corner,
+//! where two edges of a frame or a cushion meet, is not a vanishing point
+//! of those edges). In single-point perspective the orthogonals converge on V
+//! while the horizontals and verticals of the picture do not (they meet V
+//! only by accident), so segments within `exclude` of horizontal or vertical
+//! are left out before anything else. Hypotheses are intersections of two
+//! segments drawn with probability proportional to their length by a
+//! fixed-seed generator, so the result is the same on every run.
 //!
-//! Weights: hypotheses are scored by inlier length, so that one long
-//! spurious edge (a figure's silhouette) cannot outvote a floor full of tile
-//! edges; the refinement weights by the squared length, since short pieces
-//! are also biased (near a corner the blurred gradient turns and tilts them
-//! towards the other edge), and a dozen of them would otherwise pull V off a
-//! long wall edge.
+//! Score: the orthogonals of a perspective surround V (floor and ceiling,
+//! left and right walls), while accidental convergences in the figures (the
+//! folds of a hanging cloth fanning out from a knot, the strokes of a
+//! meander along an arch, two edges meeting at a corner) come from one side.
+//! The directions from V to the supporting segments are binned into
+//! [`SECTORS`] sectors of 30°; with `S_k` the supporting length in sector k
+//! the score is `(Σ_k √S_k)² / SECTORS`, which equals the supporting length
+//! when it is spread evenly and falls to 1/12 of it when it all lies in one
+//! sector. Candidates outside `bounds` (the picture) count with
+//! [`OUTSIDE_WEIGHT`] of their score: V may lie outside, but a painting's
+//! clutter converges by chance far more often on the large area around the
+//! picture than on the picture itself.
+//!
+//! The best hypothesis is refined by minimising Σ Lᵢ² (nᵢ·V − cᵢ)² over its
+//! inliers (nᵢ the unit normal of segment i, Lᵢ its length), re-selecting the
+//! inliers each time. A segment's direction is known to about one pixel over
+//! its length, so a short segment is an inlier within `max(tolerance, 1 px / L)`.
+//! The refinement weights by the squared length, since short pieces are also
+//! biased (near a corner the blurred gradient turns and tilts them towards
+//! the other edge), and a dozen of them would otherwise pull V off a long
+//! wall edge.
+//!
+//! Confidence, in [0, 1]: `strength × min(1, spread / FULL_SPREAD)`, where
+//! `strength = 1 − exp(−(score / (STRENGTH_DIAGONALS · diagonal))²)` is
+//! near 1 once the evenly-spread support reaches half the image diagonal,
+//! and `spread = 1 − |Σ Lᵢ uᵢ| / Σ Lᵢ` (uᵢ the unit direction from V to
+//! inlier i) is the circular spread of the support around V: 0 when it all
+//! lies in one direction, 1 − 2/π ≈ 0.36 for a fan evenly covering the half
+//! plane below V (a floor seen with no walls), 1 when it surrounds V evenly;
+//! from [`FULL_SPREAD`] on it no longer lowers the confidence. Many long
+//! lines from several sides give a high value; a handful of short edges, or
+//! a narrow fan (folds hanging from a knot), a low one.
 
 use super::lines::LineSegment;
+
+/// Number of sectors of directions around V in the score.
+pub const SECTORS: usize = 12;
+/// Weight of the score of a candidate outside `bounds`.
+pub const OUTSIDE_WEIGHT: f64 = 0.5;
+/// The score, in image diagonals, at which the strength of the confidence
+/// is 1 − 1/e.
+pub const STRENGTH_DIAGONALS: f64 = 0.25;
+/// The spread at and above which the confidence is the strength alone.
+pub const FULL_SPREAD: f64 = 0.5;
 
 /// How the estimate was obtained.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VpEstimate {
     /// The vanishing point, in the segments' coordinates.
     pub point: [f64; 2],
-    /// Inlier length over the length of all usable segments, in [0, 1].
+    /// `strength × spread` (see the module doc), in [0, 1].
     pub confidence: f64,
+    /// The score of the point (evenly-spread supporting length) in image
+    /// diagonals.
+    pub support: f64,
+    /// The circular spread of the support around the point, in [0, 1].
+    pub spread: f64,
     /// Number of segments supporting the point.
     pub inliers: usize,
     /// Number of usable segments (long enough, not horizontal or vertical).
@@ -47,11 +87,19 @@ pub struct RobustSettings {
     pub exclude_deg: f64,
     /// Shortest usable segment, in the segments' units.
     pub min_length: f64,
+    /// A segment supports V only when V lies at least this far beyond its
+    /// nearer end, along it.
+    pub min_gap: f64,
     /// Candidates farther than this from `centre` are rejected (V may lie
     /// outside the picture, but not at infinity).
     pub max_distance: f64,
     /// The image centre.
     pub centre: [f64; 2],
+    /// The image diagonal (the unit of the confidence's strength).
+    pub diagonal: f64,
+    /// The picture, `[x0, y0, x1, y1]`: candidates outside it count with
+    /// [`OUTSIDE_WEIGHT`] of their score. `None`: no preference.
+    pub bounds: Option<[f64; 4]>,
     /// Number of RANSAC hypotheses.
     pub iterations: usize,
 }
@@ -109,9 +157,11 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
         .collect()
 }
 
-/// Whether `l` supports `v` at base tolerance `tol` (a sine).
-fn supports(l: &Line, v: [f64; 2], tol: f64) -> bool {
-    sin_to(l, v) < tol.max(1.0 / l.len)
+/// Whether `l` supports `v` at base tolerance `tol` (a sine) with V at
+/// least `gap` beyond its ends.
+fn supports(l: &Line, v: [f64; 2], tol: f64, gap: f64) -> bool {
+    let along = (v[0] - l.mid[0]) * l.dir[0] + (v[1] - l.mid[1]) * l.dir[1];
+    along.abs() >= 0.5 * l.len + gap && sin_to(l, v) < tol.max(1.0 / l.len)
 }
 
 /// |sin| of the angle between `l` and the direction from its midpoint to `v`.
@@ -141,12 +191,20 @@ fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
-fn score(lines: &[Line], v: [f64; 2], tol: f64) -> f64 {
-    lines
-        .iter()
-        .filter(|l| supports(l, v, tol))
-        .map(|l| l.len)
-        .sum()
+/// The sector (of [`SECTORS`]) of the direction from `v` to `l`'s midpoint.
+fn sector(l: &Line, v: [f64; 2]) -> usize {
+    let a = (l.mid[1] - v[1]).atan2(l.mid[0] - v[0]) + std::f64::consts::PI;
+    ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1)
+}
+
+/// `(Σ_k √S_k)² / SECTORS` over the inliers of `v` (see the module doc).
+fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64) -> f64 {
+    let mut acc = [0f64; SECTORS];
+    for l in lines.iter().filter(|l| supports(l, v, tol, gap)) {
+        acc[sector(l, v)] += l.len;
+    }
+    let r: f64 = acc.iter().map(|a| a.sqrt()).sum();
+    r * r / SECTORS as f64
 }
 
 /// Squared-length-weighted least-squares intersection of `lines`; `None` when they
@@ -183,7 +241,7 @@ pub fn robust_vanishing_point(
         });
     }
     let tol = s.inlier_deg.to_radians().sin();
-    let total: f64 = lines.iter().map(|l| l.len).sum();
+    let gap = s.min_gap;
     let mut cumulative = Vec::with_capacity(lines.len());
     let mut acc = 0.0;
     for l in &lines {
@@ -199,12 +257,18 @@ pub fn robust_vanishing_point(
             && v[1].is_finite()
             && (v[0] - s.centre[0]).hypot(v[1] - s.centre[1]) <= s.max_distance
     };
+    let weight = |v: [f64; 2]| match s.bounds {
+        Some([x0, y0, x1, y1]) if !(x0..=x1).contains(&v[0]) || !(y0..=y1).contains(&v[1]) => {
+            OUTSIDE_WEIGHT
+        }
+        _ => 1.0,
+    };
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let mut best: Option<([f64; 2], f64)> = None;
     let pairs = lines.len() * (lines.len() - 1) / 2;
     let consider = |v: [f64; 2], best: &mut Option<([f64; 2], f64)>| {
         if near(v) {
-            let sc = score(&lines, v, tol);
+            let sc = score(&lines, v, tol, gap) * weight(v);
             if best.is_none_or(|(_, b)| sc > b) {
                 *best = Some((v, sc));
             }
@@ -234,7 +298,7 @@ pub fn robust_vanishing_point(
     };
     // Refine: least squares over the inliers, re-selected each round.
     for _ in 0..10 {
-        let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol)).collect();
+        let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol, gap)).collect();
         match least_squares(&inl) {
             Some(nv) if near(nv) => {
                 let moved = (nv[0] - v[0]).hypot(nv[1] - v[1]);
@@ -246,15 +310,31 @@ pub fn robust_vanishing_point(
             _ => break,
         }
     }
-    let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol)).collect();
+    let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol, gap)).collect();
     let inlier_len: f64 = inl.iter().map(|l| l.len).sum();
     let sq: f64 = inl
         .iter()
         .map(|l| l.len * sin_to(l, v).asin().powi(2))
         .sum();
+    let (mut rx, mut ry) = (0.0, 0.0);
+    for l in &inl {
+        let (dx, dy) = (l.mid[0] - v[0], l.mid[1] - v[1]);
+        let d = dx.hypot(dy).max(1e-12);
+        rx += l.len * dx / d;
+        ry += l.len * dy / d;
+    }
+    let spread = if inlier_len > 0.0 {
+        (1.0 - rx.hypot(ry) / inlier_len).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let support = score(&lines, v, tol, gap) / s.diagonal.max(1e-9);
+    let strength = 1.0 - (-(support / STRENGTH_DIAGONALS).powi(2)).exp();
     Ok(VpEstimate {
         point: v,
-        confidence: (inlier_len / total).clamp(0.0, 1.0),
+        confidence: (strength * (spread / FULL_SPREAD).min(1.0)).clamp(0.0, 1.0),
+        support,
+        spread,
         inliers: inl.len(),
         usable: lines.len(),
         rms_deg: if inlier_len > 0.0 {
@@ -274,8 +354,11 @@ mod tests {
             inlier_deg: 1.0,
             exclude_deg: 3.0,
             min_length: 5.0,
+            min_gap: 5.0,
             max_distance: 2000.0,
             centre: [500.0, 400.0],
+            diagonal: 1280.0,
+            bounds: None,
             iterations: 500,
         }
     }
@@ -322,9 +405,15 @@ mod tests {
         assert!((e.point[0] - v[0]).hypot(e.point[1] - v[1]) < 0.2, "{e:?}");
         assert!((24..=25).contains(&e.inliers), "{e:?}");
         // 24 of 36 usable segments (the clutter's horizontals/verticals are
-        // excluded); the confidence is their share of the length.
+        // excluded), surrounding v: a long support (over two diagonals)
+        // spread all round, so full confidence.
         assert_eq!(e.usable, 36);
-        assert!(e.confidence > 0.7 && e.confidence < 1.0, "{e:?}");
+        assert!(e.support > 2.0 && e.spread > 0.8, "{e:?}");
+        assert!(e.confidence > 0.99, "{e:?}");
+        // With only the clutter, the confidence is low.
+        let clutter: Vec<_> = segs[24..].to_vec();
+        let c = robust_vanishing_point(&clutter, &settings()).unwrap();
+        assert!(c.confidence < 0.3, "{c:?}");
     }
 
     #[test]
@@ -336,7 +425,18 @@ mod tests {
             .collect();
         let e = robust_vanishing_point(&segs, &settings()).unwrap();
         assert!((e.point[0] - v[0]).hypot(e.point[1] - v[1]) < 1e-6, "{e:?}");
-        assert_eq!(e.confidence, 1.0);
+        // All six come from one side (70° of directions): a long, exact
+        // support but a small spread.
+        assert_eq!(e.inliers, 6);
+        assert!(e.spread < 0.2 && e.confidence < 0.4, "{e:?}");
+        // Inside a picture that excludes V the same pencil is still found
+        // (nothing else competes).
+        let s = RobustSettings {
+            bounds: Some([0.0, 0.0, 1000.0, 800.0]),
+            ..settings()
+        };
+        let e = robust_vanishing_point(&segs, &s).unwrap();
+        assert!((e.point[0] - v[0]).hypot(e.point[1] - v[1]) < 1e-6, "{e:?}");
     }
 
     #[test]
