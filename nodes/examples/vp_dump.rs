@@ -42,6 +42,9 @@ const REFS: &[(&str, [f64; 2])] = &[
     ("oude_kerk_amsterdam_interior", [771.4, 1129.7]),
     ("fra_angelico_annunciation_san_marco", [965.3, 373.8]),
     ("masolino_healing_cripple_raising_tabitha", [1176.7, 423.3]),
+    ("masolino_tabitha", [1176.7, 423.3]),
+    ("raphael_school_of_athens_1200", [1318.8 * 0.46875, 1026.7 * 0.46875]),
+    ("oude_kerk_amsterdam_interior_1200", [771.4 * 0.6, 1129.7 * 0.6]),
 ];
 
 fn main() {

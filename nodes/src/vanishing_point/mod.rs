@@ -6,9 +6,13 @@
 //! ([`lines`], an LSD-style detector run on a copy reduced to a diagonal of
 //! about [`WORK_DIAGONAL_PX`] pixels, so the result hardly depends on the
 //! preview scale and a 20 MP painting costs what a 2 MP one does) and
-//! intersects them robustly ([`robust`]: seeded RANSAC over pairs, then
-//! length-weighted least squares), reporting a confidence (the inlier share of
-//! the usable segments' length). Manual mode takes a point in painting pixels.
+//! intersects them robustly ([`robust`]: seeded RANSAC over pairs scored by
+//! how evenly the supporting segments surround the candidate, a preference
+//! for points inside the picture, then length-weighted least squares),
+//! reporting a confidence in [0, 1] (high when long lines from several sides
+//! agree, low for a few short edges or a one-sided fan; below [`CONFIDENT`]
+//! the scene's report asks the user to check V). Manual mode takes a point in
+//! painting pixels.
 //! An optional `labels` input lets the user say which segments' lines count
 //! (`lines_in`: e.g. the floor and the loggia, not the figures).
 
@@ -41,6 +45,13 @@ pub const MAX_DISTANCE_DIAGONALS: f64 = 3.0;
 /// A segment supports V only when V lies at least this many image diagonals
 /// beyond its nearer end.
 pub const MIN_GAP_DIAGONALS: f64 = 0.01;
+
+/// Automatic estimates with a confidence below this are flagged in the
+/// scene's notes as unreliable. Measured on the paintings of the tests: every
+/// perspective painting whose estimate is right scores 0.58 or more, the
+/// portraits (Mona Lisa, Girl with a Pearl Earring, Lady with an Ermine) 0.36
+/// or less.
+pub const CONFIDENT: f64 = 0.45;
 
 /// Settings of the automatic estimate, lengths in pixels of the input.
 #[derive(Clone, Debug, PartialEq)]
@@ -282,8 +293,9 @@ impl Node for VanishingPoint {
     fn doc(&self) -> &'static str {
         "The vanishing point V of the single-point perspective (paper §2.2), defining the \
          horizon and the vertical line through V: estimated from straight line segments \
-         (LSD-style detector, seeded RANSAC and weighted least squares, with a confidence) \
-         or given by hand."
+         (LSD-style detector, seeded RANSAC scored by the spread of the supporting lines \
+         around V, weighted least squares) with a confidence in [0, 1] = strength of the \
+         support × its spread around V (stats `support_diag`, `spread`), or given by hand."
     }
     fn inputs(&self) -> &'static [PortSpec] {
         INPUTS
@@ -352,6 +364,14 @@ impl Node for VanishingPoint {
                         found.segments.len(),
                         e.rms_deg
                     ));
+                    if e.confidence < CONFIDENT {
+                        scene.notes.push(format!(
+                            "low confidence ({:.2} < {CONFIDENT}): few long lines converge on \
+                             V, or only from one side; check it, or set `mode` to \"manual\" \
+                             or restrict `lines_in` to the architecture",
+                            e.confidence
+                        ));
+                    }
                     scene
                 }
                 // No estimate: the centre with confidence 0, so the graph still

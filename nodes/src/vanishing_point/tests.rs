@@ -200,26 +200,219 @@ fn auto(gray: Raster<f32>) -> (Arc<Scene>, Outputs) {
     (scene_of(&out), out)
 }
 
-/// The reference for Perugino's *Delivery of the Keys* (800×445): the point
-/// where the four orthogonals drawn on the annotated copy meet, fitted to
-/// their white pixels (each line's RMS scatter 0.6–0.66 px; the six pairwise
+/// Tolerance of the automatic estimate on the paintings, as a fraction of
+/// the image diagonal. Justification: (1) it is at least 2.6 times the
+/// uncertainty of every reference below (their standard errors are 0.04–0.56
+/// % of the diagonal and their largest leave-one-out shifts 0.05–0.76 %), so
+/// a pass or a failure is the estimate's, not the reference's; (2) what the
+/// relief takes from V is mainly the horizon row, from which the floor and
+/// ceiling ramps grow linearly: a horizon off by δ changes the ramp at a
+/// row a distance D from it by δ / D, and 2 % of the diagonal is 2.4–3.5 %
+/// of the picture height on these formats, under 8 % of the ramp at the
+/// frame (D ≥ 0.45 H on all of them) — less than the rounding of a floor
+/// into a few millimetres of relief, and far less than the figures' own
+/// heights.
+const TOLERANCE_DIAGONALS: f64 = 0.02;
+
+/// Runs the automatic estimate on `file` (under `nodes/`), prints the
+/// numbers and returns (error in px, error in diagonals, confidence).
+fn auto_vs_reference(name: &str, file: &str, reference: [f64; 2]) -> (f64, f64, f64) {
+    let g = painting(file);
+    let diag = (g.width() as f64).hypot(g.height() as f64);
+    let (s, out) = auto(g);
+    let [x, y] = s.vanishing_point;
+    let err = (x - reference[0]).hypot(y - reference[1]);
+    eprintln!(
+        "{name}: auto ({x:.1}, {y:.1}) reference ({:.1}, {:.1}) error {err:.1} px = {:.2} % of \
+         the diagonal, confidence {:.3} (support {:?}, spread {:?})",
+        reference[0],
+        reference[1],
+        100.0 * err / diag,
+        s.confidence,
+        out.stats.get("support_diag"),
+        out.stats.get("spread"),
+    );
+    (err, err / diag, s.confidence)
+}
+
+/// Asserts the estimate is within [`TOLERANCE_DIAGONALS`] and confident.
+fn assert_found(name: &str, file: &str, reference: [f64; 2]) {
+    let (err, frac, conf) = auto_vs_reference(name, file, reference);
+    assert!(
+        frac < TOLERANCE_DIAGONALS,
+        "{name}: {err:.1} px = {:.2} % of the diagonal",
+        100.0 * frac
+    );
+    assert!(conf >= CONFIDENT, "{name}: confidence {conf:.3}");
+}
+
+// The references below were fitted by hand (the script and the picked lines
+// are in `scripts/vp_reference/`): clear orthogonals were picked by eye on
+// the full-size copies in /work/shared/data/paintings, each was refined to
+// the sub-pixel edge (or thin-line) profile across it, and V is the least-
+// squares point of the refined lines. "rms" is the RMS distance of those
+// lines from V, "se" the standard error of V from that scatter, "loo" the
+// largest shift of V when one line is left out. Coordinates are ours (pixel
+// (i, j) covers [i, i+1) × [j, j+1)); for the downscaled test copies they are
+// multiplied by the copy's scale.
+
+/// Perugino's *Delivery of the Keys* (800×445): the point where the four
+/// orthogonals drawn on the annotated copy meet, fitted to their white
+/// pixels (each line's RMS scatter 0.6–0.66 px; the six pairwise
 /// intersections lie within 1.1 px of it): (400.1, 164.8) with pixel centres
-/// at integers, i.e. (400.6, 165.3) in our coordinates.
+/// at integers, i.e. (400.6, 165.3) in our coordinates (the edge-profile fit
+/// of the script gives (400.5, 165.5), se 0.4 px). It lies in the temple's
+/// door, where the painted paving lines meet too.
 const PERUGINO_VP: [f64; 2] = [400.6, 165.3];
+
+/// Raphael's *School of Athens* (2560×1986, diagonal 3240 px): 12 lines —
+/// the lower edges of the left and right entablatures over the first bay and
+/// ten edges of the floor's inlaid pattern — meet at (1318.8, 1026.7): rms
+/// 6.8 px, se 5.2 px (0.16 %), loo 2.8 px. Between Plato and Aristotle, as
+/// art historians place it. The test copy is downscaled to 1200 px (×0.46875).
+const RAPHAEL_VP: [f64; 2] = [1318.8 * 0.468_75, 1026.7 * 0.468_75];
+
+/// Leonardo's *Last Supper* (1996×1125, diagonal 2291 px): the top edges of
+/// the four tapestries on each wall (8 lines) meet at (995.9, 587.4): rms 5.9
+/// px, se 6.0 px (0.26 %), loo 5.0 px — on Christ's head, as is well known
+/// (Leonardo's nail hole is at his right temple).
+const LAST_SUPPER_VP: [f64; 2] = [995.9, 587.4];
+
+/// *St Jerome in his study* (1152×829, diagonal 1419 px; the TUM "oil
+/// painting"): the central ceiling beam's shadow edge, the desk platform's
+/// edge, the left archway's floor junction and step, and the fireplace hood's
+/// two side edges (6 lines) meet at (781.4, 513.3): rms 4.8 px, se 6.0 px
+/// (0.42 %), loo 10.8 px (0.76 %; the beam is the only line from above).
+const ST_JEROME_VP: [f64; 2] = [781.4, 513.3];
+
+/// *Die Oude Kerk in Amsterdam* (2000×1588, diagonal 2554 px): five joints
+/// of the floor slabs meet at (771.4, 1129.7): rms 3.7 px, se 4.7 px (0.18 %),
+/// loo 5.0 px. The test copy is downscaled to 1200 px (×0.6).
+const OUDE_KERK_VP: [f64; 2] = [771.4 * 0.6, 1129.7 * 0.6];
+
+/// Masolino's *Tabitha* (2112×1080, diagonal 2372 px): the left loggia's
+/// cornice, plinth and step and the right loggia's architrave, roof and
+/// floor edges (8 lines) meet at (1176.7, 423.3): rms 14.1 px, se 13.3 px
+/// (0.56 %), loo 13.2 px — a fresco whose painted orthogonals do not meet
+/// exactly.
+const TABITHA_VP: [f64; 2] = [1176.7, 423.3];
+
+/// Fra Angelico's *Annunciation* in San Marco (1568×1138, diagonal 1937 px):
+/// the three tie rods of the left arcade, the one of the right room, the two
+/// edges of the loggia floor against the lawn and the carpet's left edge (7
+/// lines) meet at (965.3, 373.8), in the little window: rms 3.6 px, se 5.1
+/// px (0.26 %), loo 4.1 px.
+const FRA_ANGELICO_VP: [f64; 2] = [965.3, 373.8];
 
 #[test]
 fn perugino_with_drawn_orthogonals() {
-    let (s, out) = auto(painting(
+    assert_found(
+        "perugino lines",
         "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
-    ));
-    let [x, y] = s.vanishing_point;
-    let err = (x - PERUGINO_VP[0]).hypot(y - PERUGINO_VP[1]);
-    eprintln!(
-        "perugino lines: ({x:.1}, {y:.1}) err {err:.1} px, {:?}",
-        out.stats
+        PERUGINO_VP,
     );
-    // The drawn lines are exact: 0.5 % of the 915 px diagonal.
-    assert!(err < 4.6, "({x:.1}, {y:.1}) is {err:.1} px off");
+}
+
+#[test]
+fn raphael_school_of_athens() {
+    assert_found(
+        "raphael",
+        "tests/data/paintings/raphael_school_of_athens_1200.jpg",
+        RAPHAEL_VP,
+    );
+}
+
+#[test]
+fn leonardo_last_supper() {
+    assert_found(
+        "last supper",
+        "tests/data/paintings/leonardo_last_supper.jpg",
+        LAST_SUPPER_VP,
+    );
+}
+
+#[test]
+fn st_jerome_in_his_study() {
+    assert_found(
+        "st jerome",
+        "tests/data/paintings/st_jerome_in_study_interior.jpg",
+        ST_JEROME_VP,
+    );
+}
+
+#[test]
+fn oude_kerk_interior() {
+    assert_found(
+        "oude kerk",
+        "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg",
+        OUDE_KERK_VP,
+    );
+}
+
+#[test]
+fn tabitha_fresco() {
+    assert_found(
+        "tabitha",
+        "../assets/paintings/masolino_tabitha.jpeg",
+        TABITHA_VP,
+    );
+}
+
+/// Portraits have no perspective: whatever point the estimate picks, its
+/// confidence stays below [`CONFIDENT`], which every correct estimate on the
+/// perspective paintings above exceeds.
+#[test]
+fn portraits_have_low_confidence() {
+    for (name, file) in [
+        ("mona lisa", "tests/data/paintings/leonardo_mona_lisa.jpg"),
+        (
+            "pearl earring",
+            "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg",
+        ),
+        (
+            "ermine",
+            "tests/data/paintings/leonardo_lady_with_an_ermine.jpg",
+        ),
+    ] {
+        let (s, out) = auto(painting(file));
+        eprintln!(
+            "{name}: auto {:?} confidence {:.3} (support {:?}, spread {:?})",
+            s.vanishing_point,
+            s.confidence,
+            out.stats.get("support_diag"),
+            out.stats.get("spread"),
+        );
+        assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
+        assert!(s.report().contains("low confidence"), "{}", s.report());
+    }
+}
+
+/// The Annunciation's orthogonals are the tie rods (3–4° from horizontal,
+/// inside `exclude_deg`) and a few floor edges, so the automatic estimate
+/// misses V (376 px, 19 % of the diagonal, at the angel's wing) — but says
+/// so: its confidence is far below [`CONFIDENT`].
+#[test]
+fn fra_angelico_miss_is_flagged() {
+    let (_, frac, conf) = auto_vs_reference(
+        "fra angelico",
+        "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
+        FRA_ANGELICO_VP,
+    );
+    if frac >= TOLERANCE_DIAGONALS {
+        assert!(conf < CONFIDENT, "missed by {frac:.3} diagonals yet confident");
+    }
+}
+
+#[test]
+#[ignore = "known limitation: fully automatic VP on Fra Angelico's Annunciation is 377 px \
+            (19.4 % of the diagonal) off, confidence 0.09 (its orthogonals are nearly \
+            horizontal); prints, asserts the tolerance"]
+fn fra_angelico_within_tolerance() {
+    assert_found(
+        "fra angelico",
+        "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
+        FRA_ANGELICO_VP,
+    );
 }
 
 /// The plain painting: its orthogonals are the paving lines of the piazza,
@@ -228,12 +421,12 @@ fn perugino_with_drawn_orthogonals() {
 /// the estimate follows the draperies; restricted with `lines_in` to a
 /// segment covering the pavement (rows 186–261, as a user would outline it)
 /// it lands in the temple's door, which is where the orthogonals meet (the
-/// door opening spans x 388–415, y 155–192). Tolerance: 2 % of the diagonal
-/// (18 px) from the drawn reference, whose own placement is by eye.
+/// door opening spans x 388–415, y 155–192).
 #[test]
 fn perugino_painting_with_the_piazza_marked() {
     let g = painting("tests/data/paintings/perugino_delivery_of_the_keys.jpg");
     let (w, h) = g.size();
+    let diag = (w as f64).hypot(h as f64);
     let labels = Labels::from_raster(Raster::from_fn(w, h, |_, y| {
         if (186..262).contains(&y) { 1 } else { 2 }
     }));
@@ -247,66 +440,27 @@ fn perugino_painting_with_the_piazza_marked() {
         "perugino piazza: ({x:.1}, {y:.1}) err {err:.1} px, confidence {:.2}",
         s.confidence
     );
-    assert!(err < 18.3, "({x:.1}, {y:.1}) is {err:.1} px off");
+    assert!(
+        err < TOLERANCE_DIAGONALS * diag,
+        "({x:.1}, {y:.1}) is {err:.1} px off"
+    );
     assert!(
         (388.0..=415.0).contains(&x) && (155.0..=192.0).contains(&y),
         "({x:.1}, {y:.1})"
     );
 }
 
+/// The unrestricted estimate on the plain Perugino (for the record: the
+/// draperies and a few near-horizontal sky streaks outvote the faint paving
+/// lines, whose detected pieces are 20–50 px long and point 2–6° off V).
 #[test]
-fn tabitha_fresco() {
-    let (s, out) = auto(painting("../assets/paintings/masolino_tabitha.jpeg"));
-    let [x, y] = s.vanishing_point;
-    eprintln!("tabitha: ({x:.1}, {y:.1}), {:?}", out.stats);
-    assert!(
-        (x - 1170.0).abs() <= 30.0 && (y - 436.0).abs() <= 15.0,
-        "({x:.1}, {y:.1})"
-    );
-}
-
-/// Writes the detected segments of the paintings to /tmp/scene/*.csv for a
-/// look (`cargo test ... dump_segments -- --ignored`).
-#[test]
-#[ignore = "debugging aid, not a check: writes the detected segments to /tmp/scene for plotting"]
-fn dump_segments() {
-    for (name, path) in [
-        (
-            "perugino",
-            "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
-        ),
-        (
-            "perugino_lines",
-            "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
-        ),
-        ("tabitha", "../assets/paintings/masolino_tabitha.jpeg"),
-    ] {
-        let g = painting(path);
-        let diag = (g.width() as f64).hypot(g.height() as f64);
-        let factor = (diag / WORK_DIAGONAL_PX).ceil().max(1.0) as usize;
-        let work = box_reduce(&g, factor);
-        let segs = detect_segments(&work, 0.02 * diag / factor as f64);
-        let mut s = String::new();
-        for g in segs {
-            let g = g.scaled(factor as f64);
-            s += &format!("{},{},{},{},{}\n", g.a[0], g.a[1], g.b[0], g.b[1], g.width);
-        }
-        std::fs::write(format!("/tmp/scene/{name}.csv"), s).unwrap();
-    }
-}
-
-/// Prints the unrestricted estimate on the plain Perugino (for the record:
-/// the draperies outvote the faint paving lines).
-#[test]
-#[ignore = "records a known limitation (fully automatic VP on the plain Perugino is 353 px off); prints, asserts nothing"]
+#[ignore = "known limitation: fully automatic VP on the plain Perugino is 79 px (8.6 % of the \
+            diagonal) off, at (329.8, 200.5), with confidence 0.86; use `lines_in` (see \
+            perugino_painting_with_the_piazza_marked); prints, asserts the tolerance"]
 fn perugino_unrestricted() {
-    let (s, _) = auto(painting(
+    assert_found(
+        "perugino unrestricted",
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
-    ));
-    let [x, y] = s.vanishing_point;
-    let err = (x - PERUGINO_VP[0]).hypot(y - PERUGINO_VP[1]);
-    eprintln!(
-        "perugino unrestricted: ({x:.1}, {y:.1}) err {err:.1} px, confidence {:.2}",
-        s.confidence
+        PERUGINO_VP,
     );
 }
