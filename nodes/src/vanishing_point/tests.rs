@@ -399,7 +399,10 @@ fn fra_angelico_miss_is_flagged() {
         FRA_ANGELICO_VP,
     );
     if frac >= TOLERANCE_DIAGONALS {
-        assert!(conf < CONFIDENT, "missed by {frac:.3} diagonals yet confident");
+        assert!(
+            conf < CONFIDENT,
+            "missed by {frac:.3} diagonals yet confident"
+        );
     }
 }
 
