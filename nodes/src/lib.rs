@@ -27,6 +27,7 @@ pub mod export_stl;
 pub mod lab_lightness;
 pub mod load_image;
 pub mod load_labels;
+pub mod mesh;
 pub mod node;
 pub mod raster;
 pub mod resample;
@@ -49,6 +50,7 @@ pub const ALL: &[&dyn Node] = &[
     &load_labels::LoadLabels,
     &detail::Detail,
     &save_height::SaveHeight,
+    &mesh::MeshNode,
     &export_stl::ExportStl,
 ];
 

@@ -445,6 +445,7 @@ pub struct EvalCtx<'a> {
     pub limits: Limits,
     cancel: &'a CancelToken,
     progress: &'a (dyn Fn(f32) + Sync),
+    content_key: Option<[u8; 32]>,
 }
 
 impl<'a> EvalCtx<'a> {
@@ -460,7 +461,23 @@ impl<'a> EvalCtx<'a> {
             limits,
             cancel,
             progress,
+            content_key: None,
         }
+    }
+
+    /// The same context carrying the node's own content key (set by the engine).
+    pub fn with_content_key(mut self, key: [u8; 32]) -> Self {
+        self.content_key = Some(key);
+        self
+    }
+
+    /// The content key of the node being evaluated: a blake3 hash of its kind,
+    /// version, parameters, the preview scale and, Merkle style, the keys of
+    /// everything upstream (SPEC §3). Export nodes write it into files (the STL
+    /// header) so that a file can be traced to the graph that made it. `None`
+    /// outside the engine (tests calling a node directly).
+    pub fn content_key(&self) -> Option<[u8; 32]> {
+        self.content_key
     }
 
     /// `Err(Cancelled)` once the evaluation was cancelled.

@@ -666,7 +666,10 @@ impl Engine {
                 },
             );
         };
-        let ctx = EvalCtx::new(req.scale, self.config.limits, &req.cancel, &progress);
+        // The node's own key hashes the whole upstream graph: export nodes write it
+        // into their files (e.g. the STL header) for traceability.
+        let ctx = EvalCtx::new(req.scale, self.config.limits, &req.cancel, &progress)
+            .with_content_key(key.0);
         let def = p.def;
         let result = catch_unwind(AssertUnwindSafe(|| {
             def.eval(
