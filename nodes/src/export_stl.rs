@@ -1,130 +1,36 @@
-//! `export_stl`: a closed solid from a height map, as binary STL in
-//! millimetres (paper §2.5: "the procedure allows the user to produce a STL
-//! file, ready to be manufactured").
+//! `export_stl`: a mesh as binary STL in millimetres (paper §2.5: "the
+//! procedure allows the user to produce a STL file, ready to be manufactured
+//! with reverse prototyping techniques or CNC milling machines").
 //!
-//! The solid has a top surface with one vertex per pixel (two triangles per
-//! pixel cell), four side walls down to a flat bottom at z = 0, and a bottom
-//! fanned from its centre so that its edges meet the walls' exactly: every
-//! edge is shared by two triangles with opposite orientation, so the mesh is
-//! watertight by construction. Heights are mapped so that 0 sits at the base
-//! thickness and the highest point at base + depth.
+//! Binary STL: an 80-byte header, a little-endian `u32` triangle count, then
+//! 50 bytes per triangle (unit normal, three vertices, all `f32`, and a zero
+//! attribute word). The header reads `rilievo <hex> mm`, where `<hex>` is the
+//! node's content key ([`EvalCtx::content_key`]): a hash of the whole graph
+//! upstream of the file (parameters, input files, preview scale), the same key
+//! the run report lists, so a milled relief can be traced to the graph that
+//! made it. The records are written in parallel chunks straight into the
+//! output buffer; the engine then writes it through a rename.
 
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::node::{
-    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec, Role,
-    param_error,
-};
-use crate::raster::Raster;
+use crate::node::{EvalCtx, Inputs, Node, NodeError, Outputs, ParamSpec, Params, PortSpec, Role};
 use crate::value::{FileBlob, Mesh, PortType, Stat, Value};
 
-/// Physical size of a solid.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SolidSize {
-    /// Width along x in mm (the image's width).
-    pub width_mm: f64,
-    /// Relief depth in mm: the highest point rises this much above the base.
-    pub depth_mm: f64,
-    /// Base thickness in mm under the lowest (height 0) point.
-    pub base_mm: f64,
-}
+/// Bytes of one triangle record.
+pub const RECORD: usize = 50;
 
-/// A closed grid solid of `h` (at least 2×2 pixels).
-pub fn grid_solid(h: &Raster<f32>, size: SolidSize) -> Result<Mesh, NodeError> {
-    let (w, ht) = h.size();
-    if w < 2 || ht < 2 {
-        return Err(NodeError::Invalid(format!(
-            "a solid needs a height map of at least 2x2 pixels, got {w}x{ht}"
-        )));
+/// The STL header for a content key: `rilievo <64 hex digits> mm`, or
+/// `rilievo (no graph key) mm` outside the engine.
+pub fn header(key: Option<[u8; 32]>) -> String {
+    match key {
+        Some(k) => {
+            let hex: String = k.iter().map(|b| format!("{b:02x}")).collect();
+            format!("rilievo {hex} mm")
+        }
+        None => "rilievo (no graph key) mm".to_string(),
     }
-    let max = h
-        .data()
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(0f32, f32::max);
-    let zscale = if max > 0.0 {
-        size.depth_mm / f64::from(max)
-    } else {
-        0.0
-    };
-    let pitch = size.width_mm / (w - 1) as f64;
-    let n_top = w * ht;
-    let mut vertices: Vec<[f32; 3]> = vec![[0.0; 3]; n_top];
-    vertices
-        .par_chunks_mut(w)
-        .zip(h.par_rows())
-        .for_each(|(out, (y, row))| {
-            let py = ((ht - 1 - y) as f64 * pitch) as f32;
-            for (x, (v, &z)) in out.iter_mut().zip(row).enumerate() {
-                let z = if z.is_finite() { z.max(0.0) } else { 0.0 };
-                *v = [
-                    (x as f64 * pitch) as f32,
-                    py,
-                    (size.base_mm + f64::from(z) * zscale) as f32,
-                ];
-            }
-        });
-    // Border loop of top vertices, counter-clockwise seen from above
-    // (+z): along the bottom image row (y = 0 mm) left to right, up the
-    // right column, right to left along the top row, down the left column.
-    let idx = |x: usize, y: usize| (y * w + x) as u32;
-    let mut border: Vec<u32> = Vec::with_capacity(2 * (w + ht));
-    for x in 0..w - 1 {
-        border.push(idx(x, ht - 1));
-    }
-    for y in (1..ht).rev() {
-        border.push(idx(w - 1, y));
-    }
-    for x in (1..w).rev() {
-        border.push(idx(x, 0));
-    }
-    for y in 0..ht - 1 {
-        border.push(idx(0, y));
-    }
-    let base = vertices.len() as u32;
-    for &b in &border {
-        let [x, y, _] = vertices[b as usize];
-        vertices.push([x, y, 0.0]);
-    }
-    let centre = vertices.len() as u32;
-    vertices.push([
-        (size.width_mm / 2.0) as f32,
-        ((ht - 1) as f64 * pitch / 2.0) as f32,
-        0.0,
-    ]);
-
-    let mut triangles: Vec<[u32; 3]> =
-        Vec::with_capacity(2 * (w - 1) * (ht - 1) + 3 * border.len());
-    // Top: image y grows downwards, mesh y upwards, so (x,y) → (x+1,y) → (x,y+1)
-    // is clockwise from above; use the reverse order for an upward normal.
-    let cells: Vec<[u32; 3]> = (0..ht - 1)
-        .into_par_iter()
-        .flat_map_iter(|y| {
-            (0..w - 1).flat_map(move |x| {
-                let (a, b, c, d) = (idx(x, y), idx(x + 1, y), idx(x, y + 1), idx(x + 1, y + 1));
-                [[a, c, b], [b, c, d]]
-            })
-        })
-        .collect();
-    triangles.extend(cells);
-    let n = border.len() as u32;
-    for i in 0..n {
-        let j = (i + 1) % n;
-        let (t0, t1) = (border[i as usize], border[j as usize]);
-        let (b0, b1) = (base + i, base + j);
-        // Wall quad t0-t1 on top, b0-b1 below, facing outwards.
-        triangles.push([t0, b0, b1]);
-        triangles.push([t0, b1, t1]);
-        // Bottom fan, facing down.
-        triangles.push([centre, b1, b0]);
-    }
-    Ok(Mesh {
-        vertices,
-        triangles,
-    })
 }
 
 /// Unit normal of a triangle (zero for a degenerate one).
@@ -144,74 +50,71 @@ pub fn triangle_normal(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> [f32; 3] {
     }
 }
 
-/// Encodes `mesh` as binary STL with `header` (truncated or zero-padded to 80 bytes).
-pub fn encode_stl(mesh: &Mesh, header: &[u8]) -> Result<Vec<u8>, NodeError> {
-    let tris: Vec<stl_io::Triangle> = mesh
+/// Encodes `mesh` as binary STL; `header` is truncated or zero-padded to 80
+/// bytes. `max_bytes` guards the allocation.
+pub fn encode_stl(mesh: &Mesh, header: &[u8], max_bytes: u64) -> Result<Vec<u8>, NodeError> {
+    let n = mesh.triangles.len();
+    let count = u32::try_from(n).map_err(|_| {
+        NodeError::TooLarge(format!(
+            "{n} triangles do not fit a binary STL (at most {})",
+            u32::MAX
+        ))
+    })?;
+    let bytes = 84 + RECORD as u64 * n as u64;
+    if bytes > max_bytes {
+        return Err(NodeError::TooLarge(format!(
+            "the STL of {n} triangles would take {} MiB, over the memory limit of {} MiB: use \
+             the mesh node's adaptive mode or a lower max_triangles",
+            bytes >> 20,
+            max_bytes >> 20
+        )));
+    }
+    let nv = mesh.vertices.len();
+    if let Some(t) = mesh
         .triangles
         .par_iter()
-        .map(|t| {
-            let v = t.map(|i| mesh.vertices[i as usize]);
-            stl_io::Triangle {
-                normal: stl_io::Vector::new(triangle_normal(v[0], v[1], v[2])),
-                vertices: v.map(stl_io::Vector::new),
+        .find_any(|t| t.iter().any(|&i| i as usize >= nv))
+    {
+        return Err(NodeError::Input {
+            port: "mesh".into(),
+            message: format!("has a triangle {t:?} that indexes past its {nv} vertices"),
+        });
+    }
+    // Zeroed memory comes fresh from the system; the parallel pass below is
+    // the first to touch its pages, so page faults are spread over threads.
+    let mut out = vec![0u8; bytes as usize];
+    let h = header.len().min(80);
+    out[..h].copy_from_slice(&header[..h]);
+    out[80..84].copy_from_slice(&count.to_le_bytes());
+    const CHUNK: usize = 16 * 1024;
+    out[84..]
+        .par_chunks_mut(RECORD * CHUNK)
+        .zip(mesh.triangles.par_chunks(CHUNK))
+        .for_each(|(buf, tris)| {
+            for (rec, t) in buf.chunks_exact_mut(RECORD).zip(tris) {
+                let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+                let n = triangle_normal(a, b, c);
+                for (k, v) in [n, a, b, c].iter().enumerate() {
+                    for (j, x) in v.iter().enumerate() {
+                        let o = 12 * k + 4 * j;
+                        rec[o..o + 4].copy_from_slice(&x.to_le_bytes());
+                    }
+                }
             }
-        })
-        .collect();
-    let mut out = Vec::with_capacity(84 + 50 * tris.len());
-    stl_io::write_stl(&mut out, tris.iter())
-        .map_err(|e| NodeError::Invalid(format!("STL encoding failed: {e}")))?;
-    let n = header.len().min(80);
-    out[..n].copy_from_slice(&header[..n]);
+        });
     Ok(out)
 }
 
 /// The `export_stl` node.
 pub struct ExportStl;
 
-const INPUTS: &[PortSpec] = &[PortSpec::new("height", PortType::Height, "the relief")];
-const OUTPUTS: &[PortSpec] = &[PortSpec::new("file", PortType::File, "binary STL in mm")];
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "width_mm",
-        kind: ParamKind::Float {
-            default: 300.0,
-            min: 1.0,
-            max: 10_000.0,
-            unit: "mm",
-        },
-        doc: "the solid's width; its height follows the image's aspect ratio",
-    },
-    ParamSpec {
-        name: "depth_mm",
-        kind: ParamKind::Float {
-            default: 20.0,
-            min: 0.0,
-            max: 1_000.0,
-            unit: "mm",
-        },
-        doc: "how far the highest point rises above the base",
-    },
-    ParamSpec {
-        name: "base_mm",
-        kind: ParamKind::Float {
-            default: 5.0,
-            min: 0.1,
-            max: 1_000.0,
-            unit: "mm",
-        },
-        doc: "thickness of the solid under the background (height 0)",
-    },
-    ParamSpec {
-        name: "max_triangles",
-        kind: ParamKind::Int {
-            default: 50_000_000,
-            min: 12,
-            max: 2_000_000_000,
-            unit: "triangles",
-        },
-        doc: "refuse to build a larger mesh (memory guard)",
-    },
-];
+const INPUTS: &[PortSpec] = &[PortSpec::new("mesh", PortType::Mesh, "the closed solid in mm")];
+const OUTPUTS: &[PortSpec] = &[PortSpec::new(
+    "file",
+    PortType::File,
+    "binary STL in mm; the header carries the graph's content key",
+)];
+const PARAMS: &[ParamSpec] = &[];
 
 impl Node for ExportStl {
     fn kind(&self) -> &'static str {
@@ -224,8 +127,8 @@ impl Node for ExportStl {
         "Output"
     }
     fn doc(&self) -> &'static str {
-        "Builds a closed, watertight solid from the height map — a top surface with one vertex \
-         per pixel, side walls and a flat bottom — and writes it as binary STL in millimetres."
+        "Writes a mesh as binary STL in millimetres; the 80-byte header reads `rilievo <key> mm`, \
+         the content key of the graph upstream, so a relief can be traced to the graph that made it."
     }
     fn role(&self) -> Role {
         Role::Export
@@ -242,36 +145,28 @@ impl Node for ExportStl {
     fn eval(
         &self,
         inputs: &Inputs<'_>,
-        params: &Params<'_>,
+        _params: &Params<'_>,
         ctx: &EvalCtx<'_>,
     ) -> Result<Outputs, NodeError> {
-        let h = inputs.height("height")?;
-        let (w, ht) = h.size();
-        let tris = 2 * (w.saturating_sub(1)) * (ht.saturating_sub(1)) + 6 * (w + ht);
-        let max = params.int("max_triangles")?;
-        if tris as i64 > max {
-            return Err(param_error(
-                "max_triangles",
-                format!(
-                    "is {max}, but a {w}x{ht} grid solid needs {tris} triangles: lower the \
-                     resolution or raise the limit"
-                ),
-            ));
+        let mesh = inputs.mesh("mesh")?;
+        let head = header(ctx.content_key());
+        let bytes = encode_stl(mesh, head.as_bytes(), ctx.limits.max_alloc_bytes)?;
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for v in &mesh.vertices {
+            for i in 0..3 {
+                lo[i] = lo[i].min(v[i]);
+                hi[i] = hi[i].max(v[i]);
+            }
         }
-        let size = SolidSize {
-            width_mm: params.float("width_mm")?,
-            depth_mm: params.float("depth_mm")?,
-            base_mm: params.float("base_mm")?,
-        };
-        let mesh = grid_solid(h, size)?;
-        ctx.progress(0.5)?;
-        let bytes = encode_stl(&mesh, b"rilievo binary STL, millimetres")?;
+        let size = [0, 1, 2].map(|i| if hi[i] >= lo[i] { hi[i] - lo[i] } else { 0.0 });
         let blob = FileBlob {
             summary: format!(
-                "binary STL, {} triangles, {:.1} x {:.1} mm",
+                "binary STL, {} triangles, {:.1} x {:.1} x {:.1} mm, {}",
                 mesh.triangles.len(),
-                size.width_mm,
-                size.width_mm / (w - 1) as f64 * (ht - 1) as f64
+                size[0],
+                size[1],
+                size[2],
+                &head[..head.len().min(20)]
             ),
             bytes,
             extension: "stl",
@@ -284,91 +179,79 @@ impl Node for ExportStl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::collections::HashMap;
+    use crate::mesh::{MeshMode, MeshOptions, build_mesh, validate};
+    use crate::node::{CancelToken, Limits};
+    use crate::raster::Raster;
 
-    /// Every directed edge appears once and its reverse once.
-    fn assert_closed(mesh: &Mesh) {
-        let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
-        for t in &mesh.triangles {
-            for k in 0..3 {
-                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
-            }
-        }
-        for (&(a, b), &n) in &edges {
-            assert_eq!(n, 1, "edge {a}->{b} used {n} times");
-            assert_eq!(edges.get(&(b, a)), Some(&1), "edge {a}->{b} has no twin");
-        }
-    }
-
-    fn signed_volume(mesh: &Mesh) -> f64 {
-        mesh.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| mesh.vertices[i as usize].map(f64::from));
-                (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                    + a[2] * (b[0] * c[1] - b[1] * c[0]))
-                    / 6.0
-            })
-            .sum()
-    }
-
-    #[test]
-    fn grid_solid_is_closed_and_outward() {
-        let h = Raster::from_fn(6, 4, |x, y| (x + y) as f32);
-        let size = SolidSize {
-            width_mm: 50.0,
-            depth_mm: 10.0,
+    fn solid() -> Mesh {
+        let h = Raster::from_fn(9, 7, |x, y| ((x * y) % 5) as f32 * 0.7);
+        let o = MeshOptions {
+            mode: MeshMode::Adaptive,
+            max_error_mm: 0.01,
+            max_triangles: u64::MAX,
             base_mm: 2.0,
         };
-        let m = grid_solid(&h, size).unwrap();
-        assert_closed(&m);
-        // Euler characteristic of a sphere: V - E + F = 2.
-        let e = m.triangles.len() * 3 / 2;
-        assert_eq!(
-            m.vertices.len() as i64 - e as i64 + m.triangles.len() as i64,
-            2
-        );
-        assert!(signed_volume(&m) > 0.0, "normals point inwards");
-    }
-
-    #[test]
-    fn flat_map_volume_is_a_box() {
-        let h = Raster::filled(11, 6, 0.0f32);
-        let size = SolidSize {
-            width_mm: 100.0,
-            depth_mm: 10.0,
-            base_mm: 3.0,
-        };
-        let m = grid_solid(&h, size).unwrap();
-        assert!((signed_volume(&m) - 100.0 * 50.0 * 3.0).abs() < 1e-3);
+        build_mesh(&h, 2.5, &o, &Limits::default(), &|_| Ok(())).unwrap().mesh
     }
 
     #[test]
     fn stl_round_trips_through_stl_io() {
-        let h = Raster::from_fn(5, 5, |x, _| x as f32);
-        let size = SolidSize {
-            width_mm: 40.0,
-            depth_mm: 8.0,
-            base_mm: 2.0,
-        };
-        let m = grid_solid(&h, size).unwrap();
-        let bytes = encode_stl(&m, b"hdr").unwrap();
+        let m = solid();
+        validate(&m).unwrap();
+        let bytes = encode_stl(&m, header(Some([0xab; 32])).as_bytes(), u64::MAX).unwrap();
         assert_eq!(bytes.len(), 84 + 50 * m.triangles.len());
-        assert_eq!(&bytes[..3], b"hdr");
-        let back = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).unwrap();
+        let head = std::str::from_utf8(&bytes[..75]).unwrap();
+        assert_eq!(head, format!("rilievo {} mm", "ab".repeat(32)));
+        assert!(bytes[75..80].iter().all(|&b| b == 0));
+        let back = stl_io::read_stl(&mut std::io::Cursor::new(&bytes)).unwrap();
         assert_eq!(back.faces.len(), m.triangles.len());
-        let zmax = back.vertices.iter().map(|v| v[2]).fold(0f32, f32::max);
-        assert!((zmax - 10.0).abs() < 1e-4);
+        // stl_io merges equal positions: the same vertex count, the same solid.
+        assert_eq!(back.vertices.len(), m.vertices.len());
+        back.validate().unwrap();
+        for (f, t) in back.faces.iter().zip(&m.triangles) {
+            let want = triangle_normal(
+                m.vertices[t[0] as usize],
+                m.vertices[t[1] as usize],
+                m.vertices[t[2] as usize],
+            );
+            for i in 0..3 {
+                assert_eq!(back.vertices[f.vertices[i]].0, m.vertices[t[i] as usize]);
+                assert!((f.normal.0[i] - want[i]).abs() < 1e-6);
+            }
+        }
     }
 
     #[test]
-    fn tiny_maps_are_refused() {
-        let h = Raster::filled(1, 5, 0.0f32);
-        let size = SolidSize {
-            width_mm: 1.0,
-            depth_mm: 1.0,
-            base_mm: 1.0,
+    fn the_header_carries_the_content_key() {
+        let cancel = CancelToken::new();
+        let progress = |_: f32| {};
+        let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &progress)
+            .with_content_key([0x5c; 32]);
+        let values = vec![Some(Value::Mesh(Arc::new(solid())))];
+        let files = Default::default();
+        let out = ExportStl
+            .eval(
+                &Inputs::new(INPUTS, &values),
+                &Params::new(PARAMS, &[], &files),
+                &ctx,
+            )
+            .unwrap();
+        let Value::File(f) = &out.values[0] else {
+            panic!()
         };
-        assert!(grid_solid(&h, size).is_err());
+        assert!(f.bytes.starts_with(format!("rilievo {}", "5c".repeat(32)).as_bytes()));
+        assert_eq!(f.extension, "stl");
+    }
+
+    #[test]
+    fn bad_meshes_and_budgets_are_errors() {
+        let mut m = solid();
+        assert!(matches!(
+            encode_stl(&m, b"", 1000),
+            Err(NodeError::TooLarge(msg)) if msg.contains("memory limit")
+        ));
+        m.triangles[0][1] = 10_000;
+        let e = encode_stl(&m, b"", u64::MAX).unwrap_err();
+        assert!(e.to_string().contains("indexes past"), "{e}");
     }
 }

@@ -23,6 +23,7 @@
 //! tests), then add one line to [`ALL`].
 
 pub mod detail;
+pub mod export_height;
 pub mod export_stl;
 pub mod lab_lightness;
 pub mod load_image;
@@ -30,8 +31,8 @@ pub mod load_labels;
 pub mod mesh;
 pub mod node;
 pub mod raster;
+pub mod relief;
 pub mod resample;
-pub mod save_height;
 pub mod scene;
 pub mod testing;
 pub mod value;
@@ -49,9 +50,10 @@ pub const ALL: &[&dyn Node] = &[
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
     &detail::Detail,
-    &save_height::SaveHeight,
+    &relief::ReliefNode,
     &mesh::MeshNode,
     &export_stl::ExportStl,
+    &export_height::ExportHeight,
 ];
 
 /// The node of kind `kind`.
