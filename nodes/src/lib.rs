@@ -14,8 +14,9 @@
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`save_height`],
-//!   [`export_stl`].
+//!   [`lab_lightness`], [`load_labels`], [`detail`], [`relief`], [`mesh`]
+//!   (with its independent validator, [`mesh::validate()`]), [`export_stl`],
+//!   [`export_height`], [`render_preview`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
 //! Adding a node: write `src/<kind>.rs` (a `//!` paragraph, the pure
@@ -32,6 +33,7 @@ pub mod mesh;
 pub mod node;
 pub mod raster;
 pub mod relief;
+pub mod render_preview;
 pub mod resample;
 pub mod scene;
 pub mod testing;
@@ -54,6 +56,7 @@ pub const ALL: &[&dyn Node] = &[
     &mesh::MeshNode,
     &export_stl::ExportStl,
     &export_height::ExportHeight,
+    &render_preview::RenderPreview,
 ];
 
 /// The node of kind `kind`.
