@@ -1,5 +1,6 @@
 //! The command line end to end, in temporary folders: the default graph
-//! writes a 16-bit height PNG and a watertight STL, and every kind of bad
+//! writes a 16-bit height PNG in mm, a watertight STL of the requested size
+//! and a shaded preview, and every kind of bad
 //! input gives one clear sentence, a non-zero exit and no output file.
 #![allow(missing_docs, clippy::unwrap_used)]
 
@@ -38,7 +39,7 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 }
 
 #[test]
-fn default_graph_writes_a_16_bit_height_map_and_a_watertight_stl() {
+fn default_graph_writes_a_16_bit_height_map_a_watertight_stl_and_a_preview() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("relief");
     let report = tmp.path().join("report.json");
@@ -58,7 +59,16 @@ fn default_graph_writes_a_16_bit_height_map_and_a_watertight_stl() {
     let (stdout, stderr) = text(&o);
     assert!(o.status.success(), "{stderr}");
     // Per-node timings.
-    for id in ["painting", "lightness", "detail", "stl", "height_png"] {
+    for id in [
+        "painting",
+        "lightness",
+        "detail",
+        "relief",
+        "mesh",
+        "stl",
+        "height_png",
+        "preview",
+    ] {
         assert!(
             stdout
                 .lines()
@@ -72,30 +82,58 @@ fn default_graph_writes_a_16_bit_height_map_and_a_watertight_stl() {
         .unwrap();
     assert_eq!(dec.info().bit_depth, png::BitDepth::Sixteen);
     assert_eq!(dec.info().color_type, png::ColorType::Grayscale);
-    assert_eq!((dec.info().width, dec.info().height), (422, 216));
-    let keys: Vec<&str> = dec
-        .info()
-        .uncompressed_latin1_text
-        .iter()
-        .map(|t| t.keyword.as_str())
-        .collect();
-    assert!(keys.contains(&"rilievo:height_max"), "{keys:?}");
+    // 450 mm at a 0.5 mm pitch, 2.5 mm at preview scale 0.2: 181 samples
+    // across; the painting is 2112 x 1080, so 230.1 mm (92 steps) down.
+    assert_eq!((dec.info().width, dec.info().height), (181, 93));
+    let text = |key: &str| {
+        dec.info()
+            .uncompressed_latin1_text
+            .iter()
+            .find(|t| t.keyword == key)
+            .map(|t| t.text.clone())
+    };
+    assert_eq!(text("rilievo:height_unit").as_deref(), Some("mm"));
+    assert_eq!(text("rilievo:height_max").as_deref(), Some("8"));
+    assert_eq!(text("rilievo:pitch_mm").as_deref(), Some("2.5"));
     let stl = std::fs::read(out.join("relief.stl")).unwrap();
     let (tris, lo, hi) = check_watertight_stl(&stl);
-    assert_eq!(tris, 2 * 421 * 215 + 6 * (421 + 215));
-    assert!((hi[0] - lo[0] - 450.0).abs() < 1e-3, "width {lo:?} {hi:?}");
-    assert!(lo[2].abs() < 1e-6 && hi[2] <= 5.0 + 8.0 + 1e-3);
+    assert!(tris > 1000 && tris < 2 * 180 * 92, "{tris} triangles");
+    assert_eq!(lo, [0.0; 3]);
+    assert!(
+        (hi[0] - 450.0).abs() < 1e-3 && (hi[1] - 230.0).abs() < 1e-3,
+        "{hi:?}"
+    );
+    assert!(
+        (hi[2] - 13.0).abs() < 1e-5,
+        "base 5 mm + depth 8 mm: {hi:?}"
+    );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(json["ok"], true);
-    assert_eq!(json["nodes"].as_array().unwrap().len(), 5);
-    assert_eq!(json["outputs"].as_array().unwrap().len(), 2);
+    assert_eq!(json["nodes"].as_array().unwrap().len(), 8);
+    assert_eq!(json["outputs"].as_array().unwrap().len(), 3);
+    // The STL header carries the export node's content key, as in the report.
+    let key = json["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["id"] == "stl")
+        .and_then(|n| n["key"].as_str())
+        .unwrap()
+        .to_string();
+    assert_eq!(&stl[..75], format!("rilievo {key} mm").as_bytes());
+    let preview = std::fs::read(out.join("preview.png")).unwrap();
+    let dec = png::Decoder::new(std::io::Cursor::new(&preview))
+        .read_info()
+        .unwrap();
+    assert_eq!((dec.info().width, dec.info().height), (181, 93));
+    assert_eq!(dec.info().bit_depth, png::BitDepth::Eight);
     // No temporary files are left next to the outputs.
     let names: Vec<String> = files_in(&out)
         .iter()
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(names, ["height.png", "relief.stl"]);
+    assert_eq!(names, ["height.png", "preview.png", "relief.stl"]);
 }
 
 #[test]
@@ -113,7 +151,7 @@ fn variants_and_sets_change_the_result() {
     };
     let base = run(&[], "a");
     let deep = run(&["--variant", "deep"], "b");
-    let set = run(&["--set", "stl.depth_mm=15"], "c");
+    let set = run(&["--set", "relief.depth_mm=15"], "c");
     assert_ne!(base, deep);
     assert_eq!(deep, set, "the variant is the same as setting its value");
 }
@@ -259,13 +297,13 @@ fn set_on_a_missing_node_or_param_is_a_usage_error() {
     );
     fails(
         tmp.path(),
-        &["run", &default_graph(), "--set", "stl.depth=1"],
+        &["run", &default_graph(), "--set", "relief.depth=1"],
         2,
         &["has no parameter `depth`", "depth_mm"],
     );
     fails(
         tmp.path(),
-        &["run", &default_graph(), "--set", "stl.depth_mm=-3"],
+        &["run", &default_graph(), "--set", "relief.depth_mm=-3"],
         2,
         &["parameter `depth_mm`", "[0, 1000] mm", "-3"],
     );
@@ -300,7 +338,7 @@ const GOOD: &str = r#"(
             at: (0, 0),
         ),
         "save": (
-            kind: "save_height",
+            kind: "export_height",
             at: (0, 0),
         ),
     },
@@ -476,5 +514,40 @@ fn nodes_lists_every_kind_in_three_formats() {
                 .iter()
                 .any(|j| j["kind"] == n.kind())
         );
+    }
+}
+
+#[test]
+fn impossible_relief_sizes_fail_with_one_sentence_and_no_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = default_graph();
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--set", "relief.depth_mm=0"],
+            &["node `relief`", "`depth_mm` is 0 mm"],
+        ),
+        (
+            &["--set", "relief.pitch_mm=500"],
+            &[
+                "node `relief`",
+                "`pitch_mm` is 500 mm",
+                "larger than the relief",
+            ],
+        ),
+        (
+            &[
+                "--set",
+                "mesh.mode=\"grid\"",
+                "--set",
+                "mesh.max_triangles=1000",
+            ],
+            &["node `mesh`", "`max_triangles` is 1000", "adaptive"],
+        ),
+    ];
+    for (extra, needles) in cases {
+        let mut args = vec!["run", &graph, "--scale", "0.1", "--out", "out"];
+        args.extend_from_slice(extra);
+        fails(tmp.path(), &args, 1, needles);
+        assert_no_files(&tmp.path().join("out"));
     }
 }

@@ -8,11 +8,21 @@ mod common;
 fn readme_has_the_two_commands_and_ci_runs_the_test_command() {
     let readme = std::fs::read_to_string(common::repo().join("README.md")).unwrap();
     let ci = std::fs::read_to_string(common::repo().join(".ci/run")).unwrap();
-    let block = readme.split("```sh\n").nth(1).unwrap().split("```").next().unwrap();
+    let block = readme
+        .split("```sh\n")
+        .nth(1)
+        .unwrap()
+        .split("```")
+        .next()
+        .unwrap();
     let lines: Vec<&str> = block.lines().collect();
     assert_eq!(lines.len(), 2, "{block}");
     assert!(lines[0].starts_with("cargo run --release -- run graphs/default.ron --out "));
-    assert!(ci.lines().any(|l| l.trim() == lines[1]), "CI does not run `{}`", lines[1]);
+    assert!(
+        ci.lines().any(|l| l.trim() == lines[1]),
+        "CI does not run `{}`",
+        lines[1]
+    );
 }
 
 #[test]

@@ -9,19 +9,32 @@ use rilievo_nodes::Raster;
 use rilievo_nodes::mesh::adaptive::{TILE_SAMPLES, adaptive_surface, solid_triangles};
 
 fn main() {
-    let args: Vec<usize> = std::env::args().skip(1).filter_map(|a| a.parse().ok()).collect();
-    let (w, h) = (args.first().copied().unwrap_or(5472), args.get(1).copied().unwrap_or(3648));
+    let args: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let (w, h) = (
+        args.first().copied().unwrap_or(5472),
+        args.get(1).copied().unwrap_or(3648),
+    );
     let tile = args.get(2).copied().unwrap_or(TILE_SAMPLES);
     let seed = args.get(3).copied().unwrap_or(1) as u64;
     let z = Raster::from_vec(w, h, rilievo_synth::relief_field(w, h, seed)).unwrap();
-    let (lo, hi) = z.data().iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let (lo, hi) = z
+        .data()
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     let range = f64::from(hi - lo);
     let ok = |_| Ok(());
     for threads in [2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         for frac in [0.0002, 0.001, 0.01] {
             let t = Instant::now();
-            let s = pool.install(|| adaptive_surface(&z, frac * range, u64::MAX, tile, &ok).unwrap());
+            let s =
+                pool.install(|| adaptive_surface(&z, frac * range, u64::MAX, tile, &ok).unwrap());
             let dt = t.elapsed().as_secs_f64();
             let solid = solid_triangles(s.points.len() as u64, s.border_count(w, h) as u64);
             println!(

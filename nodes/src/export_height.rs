@@ -301,8 +301,13 @@ mod tests {
         let h = Raster::from_fn(4, 3, |x, y| x as f32 / 3.0 - y as f32 * 1e-3);
         let bytes = encode_height_tiff(&h, "mm", Some(0.5)).unwrap();
         let mut dec = tiff::decoder::Decoder::new(Cursor::new(bytes)).unwrap();
-        let desc = dec.get_tag_ascii_string(tiff::tags::Tag::ImageDescription).unwrap();
-        assert!(desc.contains("unit mm") && desc.contains("pitch_mm 0.5"), "{desc}");
+        let desc = dec
+            .get_tag_ascii_string(tiff::tags::Tag::ImageDescription)
+            .unwrap();
+        assert!(
+            desc.contains("unit mm") && desc.contains("pitch_mm 0.5"),
+            "{desc}"
+        );
         // 0.5 mm per pixel is 20 pixels per cm.
         let res = dec.get_tag(tiff::tags::Tag::XResolution).unwrap();
         let tiff::decoder::ifd::Value::Rational(n, d) = res else {
@@ -326,7 +331,10 @@ mod tests {
         let d = r.info().pixel_dims.unwrap();
         assert_eq!((d.xppu, d.yppu, d.unit), (4000, 4000, png::Unit::Meter));
         let text = &r.info().uncompressed_latin1_text;
-        assert!(text.iter().any(|t| t.keyword == "rilievo:pitch_mm" && t.text == "0.25"));
+        assert!(
+            text.iter()
+                .any(|t| t.keyword == "rilievo:pitch_mm" && t.text == "0.25")
+        );
     }
 
     #[test]

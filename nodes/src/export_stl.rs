@@ -108,7 +108,11 @@ pub fn encode_stl(mesh: &Mesh, header: &[u8], max_bytes: u64) -> Result<Vec<u8>,
 /// The `export_stl` node.
 pub struct ExportStl;
 
-const INPUTS: &[PortSpec] = &[PortSpec::new("mesh", PortType::Mesh, "the closed solid in mm")];
+const INPUTS: &[PortSpec] = &[PortSpec::new(
+    "mesh",
+    PortType::Mesh,
+    "the closed solid in mm",
+)];
 const OUTPUTS: &[PortSpec] = &[PortSpec::new(
     "file",
     PortType::File,
@@ -191,7 +195,9 @@ mod tests {
             max_triangles: u64::MAX,
             base_mm: 2.0,
         };
-        build_mesh(&h, 2.5, &o, &Limits::default(), &|_| Ok(())).unwrap().mesh
+        build_mesh(&h, 2.5, &o, &Limits::default(), &|_| Ok(()))
+            .unwrap()
+            .mesh
     }
 
     #[test]
@@ -225,8 +231,8 @@ mod tests {
     fn the_header_carries_the_content_key() {
         let cancel = CancelToken::new();
         let progress = |_: f32| {};
-        let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &progress)
-            .with_content_key([0x5c; 32]);
+        let ctx =
+            EvalCtx::new(1.0, Limits::default(), &cancel, &progress).with_content_key([0x5c; 32]);
         let values = vec![Some(Value::Mesh(Arc::new(solid())))];
         let files = Default::default();
         let out = ExportStl
@@ -239,7 +245,10 @@ mod tests {
         let Value::File(f) = &out.values[0] else {
             panic!()
         };
-        assert!(f.bytes.starts_with(format!("rilievo {}", "5c".repeat(32)).as_bytes()));
+        assert!(
+            f.bytes
+                .starts_with(format!("rilievo {}", "5c".repeat(32)).as_bytes())
+        );
         assert_eq!(f.extension, "stl");
     }
 

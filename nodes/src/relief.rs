@@ -124,12 +124,21 @@ fn positive(name: &str, v: f64) -> Result<(), NodeError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(param_error(name, format!("is {v} mm, expected a positive length")))
+        Err(param_error(
+            name,
+            format!("is {v} mm, expected a positive length"),
+        ))
     }
 }
 
-/// The relief of `h` (relative heights, 0 the background) at `size`.
-pub fn relief(h: &Raster<f32>, size: &ReliefSize, limits: &Limits) -> Result<Relief, NodeError> {
+/// The relief of `h` (relative heights, 0 the background) at `size`, at
+/// preview `scale` (the samples are `pitch_mm / scale` apart).
+pub fn relief(
+    h: &Raster<f32>,
+    size: &ReliefSize,
+    scale: f64,
+    limits: &Limits,
+) -> Result<Relief, NodeError> {
     let (sw, sh) = h.size();
     if sw == 0 || sh == 0 {
         return Err(NodeError::Input {
@@ -141,7 +150,10 @@ pub fn relief(h: &Raster<f32>, size: &ReliefSize, limits: &Limits) -> Result<Rel
     positive("pitch_mm", size.pitch_mm)?;
     let f = size.frame_mm;
     if !(f.is_finite() && f >= 0.0) {
-        return Err(param_error("frame_mm", format!("is {f} mm, expected 0 or more")));
+        return Err(param_error(
+            "frame_mm",
+            format!("is {f} mm, expected 0 or more"),
+        ));
     }
     if f > 0.0 && !(size.frame_height_mm.is_finite() && size.frame_height_mm >= 0.0) {
         return Err(param_error(
@@ -179,15 +191,26 @@ pub fn relief(h: &Raster<f32>, size: &ReliefSize, limits: &Limits) -> Result<Rel
     let (outer_w, outer_h) = (pic_w + 2.0 * f, pic_h + 2.0 * f);
     let exact = if along_width { outer_w } else { outer_h };
     let other = if along_width { outer_h } else { outer_w };
-    let steps = (exact / size.pitch_mm).round();
-    if steps < 1.0 || other < size.pitch_mm {
+    let scale = if scale > 0.0 && scale < 1.0 {
+        scale
+    } else {
+        1.0
+    };
+    let wanted = size.pitch_mm / scale;
+    let at_scale = if scale < 1.0 {
+        format!(" ({wanted} mm at preview scale {scale})")
+    } else {
+        String::new()
+    };
+    let steps = (exact / wanted).round();
+    if steps < 1.0 || other < wanted {
         return Err(param_error(
             "pitch_mm",
             format!(
-                "is {} mm, larger than the relief ({outer_w:.1} x {outer_h:.1} mm): choose a \
-                 pitch below {:.3} mm",
+                "is {} mm{at_scale}, larger than the relief ({outer_w:.1} x {outer_h:.1} mm): \
+                 choose a pitch below {:.3} mm",
                 size.pitch_mm,
-                outer_w.min(outer_h)
+                outer_w.min(outer_h) * scale
             ),
         ));
     }
@@ -201,8 +224,8 @@ pub fn relief(h: &Raster<f32>, size: &ReliefSize, limits: &Limits) -> Result<Rel
     let samples = nx * ny;
     if samples > limits.max_pixels as f64 || samples * 4.0 > limits.max_alloc_bytes as f64 {
         return Err(NodeError::TooLarge(format!(
-            "a {outer_w:.1} x {outer_h:.1} mm relief at a pitch of {} mm needs {nx} x {ny} \
-             samples, over the limit of {} samples ({} MiB): choose a coarser pitch_mm",
+            "a {outer_w:.1} x {outer_h:.1} mm relief at a pitch of {} mm{at_scale} needs {nx} x \
+             {ny} samples, over the limit of {} samples ({} MiB): choose a coarser pitch_mm",
             size.pitch_mm,
             limits.max_pixels,
             limits.max_alloc_bytes >> 20
@@ -281,7 +304,11 @@ const INPUTS: &[PortSpec] = &[PortSpec::new(
     "relative heights (0 the background, larger nearer)",
 )];
 const OUTPUTS: &[PortSpec] = &[
-    PortSpec::new("height", PortType::Height, "heights in mm, one sample every pitch_mm"),
+    PortSpec::new(
+        "height",
+        PortType::Height,
+        "heights in mm, one sample every pitch_mm",
+    ),
     PortSpec::new("pitch_mm", PortType::Scalar, "the sample spacing in mm"),
 ];
 const PARAMS: &[ParamSpec] = &[
@@ -385,11 +412,11 @@ impl Node for ReliefNode {
             width_mm: params.float("width_mm")?,
             height_mm: params.float("height_mm")?,
             depth_mm: params.float("depth_mm")?,
-            pitch_mm: params.float("pitch_mm")? / ctx.scale.clamp(1e-6, 1.0),
+            pitch_mm: params.float("pitch_mm")?,
             frame_mm: params.float("frame_mm")?,
             frame_height_mm: params.float("frame_height_mm")?,
         };
-        let r = relief(h, &size, &ctx.limits)?;
+        let r = relief(h, &size, ctx.scale, &ctx.limits)?;
         let (nx, ny) = r.height_mm.size();
         let zmax = r.height_mm.data().iter().copied().fold(0f32, f32::max);
         let out = Outputs::new(vec![
@@ -435,22 +462,22 @@ mod tests {
     #[test]
     fn size_pitch_and_depth_are_physical() {
         let h = Raster::from_fn(200, 100, |x, y| (x + y) as f32 / 300.0);
-        let r = relief(&h, &size(450.0, 0.5), &Limits::default()).unwrap();
+        let r = relief(&h, &size(450.0, 0.5), 1.0, &Limits::default()).unwrap();
         assert_eq!(r.height_mm.size(), (901, 451));
         assert_eq!(dims(&r), [450.0, 225.0]);
         let max = r.height_mm.data().iter().copied().fold(0f32, f32::max);
         assert_eq!(max, 8.0);
         // The pitch is nudged so that the width is exact.
-        let r = relief(&h, &size(100.0, 0.3), &Limits::default()).unwrap();
+        let r = relief(&h, &size(100.0, 0.3), 1.0, &Limits::default()).unwrap();
         assert!((dims(&r)[0] - 100.0).abs() < 1e-9 && (r.pitch_mm - 0.3).abs() < 1e-3);
         // Height given instead: the width follows the aspect ratio.
         let mut s = size(0.0, 1.0);
         s.height_mm = 400.0;
-        let r = relief(&h, &s, &Limits::default()).unwrap();
+        let r = relief(&h, &s, 1.0, &Limits::default()).unwrap();
         assert_eq!(dims(&r), [800.0, 400.0]);
         // Both: fitted inside (the Tabitha box, 900 x 400, for a 2:1 image).
         s.width_mm = 900.0;
-        let r = relief(&h, &s, &Limits::default()).unwrap();
+        let r = relief(&h, &s, 1.0, &Limits::default()).unwrap();
         assert_eq!(dims(&r), [800.0, 400.0]);
     }
 
@@ -460,7 +487,7 @@ mod tests {
         let h = Raster::from_fn(400, 200, |x, y| if (x + y) % 2 == 0 { 1.0 } else { 0.0 });
         let mut s = size(40.0, 1.0); // 41 samples for 400 pixels: ~10 px per sample
         s.depth_mm = 1.0;
-        let r = relief(&h, &s, &Limits::default()).unwrap();
+        let r = relief(&h, &s, 1.0, &Limits::default()).unwrap();
         let (w, ht) = r.height_mm.size();
         // Inner samples average a 10 x 10 box, half of whose pixels are 1:
         // all equal (point or bilinear sampling would alternate 0 and 1).
@@ -474,7 +501,7 @@ mod tests {
         // The box average of a ramp is the ramp at the box centre: sample i
         // sits at source position 1000 i / 99.
         let ramp = Raster::from_fn(1000, 100, |x, _| x as f32 + 0.5);
-        let r = relief(&ramp, &size(99.0, 1.0), &Limits::default()).unwrap();
+        let r = relief(&ramp, &size(99.0, 1.0), 1.0, &Limits::default()).unwrap();
         let row = r.height_mm.row(0);
         let at = |i: usize| 1000.0 * i as f64 / 99.0;
         for (i, &v) in row.iter().enumerate().take(98).skip(5) {
@@ -488,7 +515,7 @@ mod tests {
         let h = Raster::from_fn(4, 2, |x, _| x as f32);
         let mut s = size(8.0, 0.5); // 17 samples across 4 pixels
         s.depth_mm = 3.0;
-        let r = relief(&h, &s, &Limits::default()).unwrap();
+        let r = relief(&h, &s, 1.0, &Limits::default()).unwrap();
         let row = r.height_mm.row(0);
         // Pixel centres at 0.5, 1.5, 2.5, 3.5 source px ↔ 1, 3, 5, 7 mm ↔ samples 2, 6, 10, 14.
         for (i, want) in [(2, 0.0), (6, 1.0), (10, 2.0), (14, 3.0), (4, 0.5), (8, 1.5)] {
@@ -504,10 +531,13 @@ mod tests {
         let mut s = size(60.0, 1.0);
         s.frame_mm = 5.0;
         s.frame_height_mm = 10.0;
-        let r = relief(&h, &s, &Limits::default()).unwrap();
+        let r = relief(&h, &s, 1.0, &Limits::default()).unwrap();
         assert_eq!(dims(&r), [60.0, 60.0]);
         let z = &r.height_mm;
-        assert_eq!((*z.at(0, 30), *z.at(4, 30), *z.at(30, 59)), (10.0, 10.0, 10.0));
+        assert_eq!(
+            (*z.at(0, 30), *z.at(4, 30), *z.at(30, 59)),
+            (10.0, 10.0, 10.0)
+        );
         assert_eq!((*z.at(5, 30), *z.at(30, 30)), (8.0, 8.0));
     }
 
@@ -518,9 +548,14 @@ mod tests {
             1 => f32::NAN,
             _ => 1.0,
         });
-        let r = relief(&h, &size(9.0, 1.0), &Limits::default()).unwrap();
+        let r = relief(&h, &size(9.0, 1.0), 1.0, &Limits::default()).unwrap();
         assert_eq!(r.clamped, 20);
-        assert!(r.height_mm.data().iter().all(|v| v.is_finite() && *v >= 0.0));
+        assert!(
+            r.height_mm
+                .data()
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0)
+        );
         assert_eq!(*r.height_mm.at(0, 5), 0.0);
     }
 
@@ -528,14 +563,27 @@ mod tests {
     fn bad_sizes_are_clear_errors() {
         let h = Raster::filled(20, 10, 1.0f32);
         let l = Limits::default();
-        let msg = |s: ReliefSize| relief(&h, &s, &l).unwrap_err().to_string();
+        let msg = |s: ReliefSize| relief(&h, &s, 1.0, &l).unwrap_err().to_string();
         let mut s = size(100.0, 1.0);
         s.depth_mm = 0.0;
         assert!(msg(s).contains("`depth_mm` is 0 mm"), "{}", msg(s));
         s.depth_mm = -2.0;
         assert!(msg(s).contains("depth_mm"));
         let e = msg(size(100.0, 60.0));
-        assert!(e.contains("`pitch_mm` is 60 mm, larger than the relief"), "{e}");
+        assert!(
+            e.contains("`pitch_mm` is 60 mm, larger than the relief"),
+            "{e}"
+        );
+        let e = relief(&h, &size(100.0, 20.0), 0.25, &l)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("is 20 mm (80 mm at preview scale 0.25), larger"),
+            "{e}"
+        );
+        // At a preview scale the pitch is coarser, the size the same.
+        let r = relief(&h, &size(100.0, 1.0), 0.25, &l).unwrap();
+        assert_eq!((r.height_mm.width(), r.pitch_mm), (26, 4.0));
         assert!(msg(size(0.0, 1.0)).contains("give the width, the height"));
         let mut s = size(100.0, 1.0);
         s.frame_mm = 50.0;
@@ -544,7 +592,7 @@ mod tests {
             max_pixels: 1000,
             ..l
         };
-        let e = relief(&h, &size(100.0, 0.5), &small).unwrap_err();
+        let e = relief(&h, &size(100.0, 0.5), 1.0, &small).unwrap_err();
         assert!(matches!(e, NodeError::TooLarge(_)) && e.to_string().contains("coarser pitch_mm"));
     }
 }

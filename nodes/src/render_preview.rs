@@ -43,7 +43,10 @@ pub struct RakingLight {
 /// unit of the heights.
 pub fn shade(h: &Raster<f32>, pitch: f64, light: &RakingLight) -> Raster<f32> {
     let (w, ht) = h.size();
-    let (az, el) = (light.azimuth_deg.to_radians(), light.elevation_deg.to_radians());
+    let (az, el) = (
+        light.azimuth_deg.to_radians(),
+        light.elevation_deg.to_radians(),
+    );
     // Towards the light, in image axes (x right, y down, z up).
     let l = [el.cos() * az.cos(), -el.cos() * az.sin(), el.sin()];
     let lit = if light.shadows && el < 89.9f64.to_radians() {
@@ -94,7 +97,11 @@ fn shadow_mask(h: &Raster<f32>, pitch: f64, dir: [f64; 2], slope: f64) -> Raster
     };
     let at = |c: usize, r: usize| if transpose { *h.at(r, c) } else { *h.at(c, r) };
     // One row towards the light is `dx` columns across.
-    let dx = if major.abs() > 0.0 { minor / major.abs() } else { 0.0 };
+    let dx = if major.abs() > 0.0 {
+        minor / major.abs()
+    } else {
+        0.0
+    };
     let drop = slope * pitch * (1.0 + dx * dx).sqrt();
     // Rows nearest the light first.
     let rows: Vec<usize> = if major < 0.0 {
@@ -184,7 +191,11 @@ pub fn encode_preview(shading: &Raster<f32>, clay: bool) -> Result<Vec<u8>, Node
 pub struct RenderPreview;
 
 const INPUTS: &[PortSpec] = &[
-    PortSpec::new("height", PortType::Height, "the relief (mm with pitch_mm, else relative)"),
+    PortSpec::new(
+        "height",
+        PortType::Height,
+        "the relief (mm with pitch_mm, else relative)",
+    ),
     PortSpec::optional(
         "pitch_mm",
         PortType::Scalar,
@@ -369,7 +380,10 @@ mod tests {
         let up = Raster::from_fn(10, 20, |_, y| (20 - y) as f32 * 0.3);
         let a = shade(&up, 1.0, &light(90.0, 30.0, false));
         let b = shade(&up, 1.0, &light(270.0, 30.0, false));
-        assert!(a.at(5, 10) < b.at(5, 10), "a face rising to the top faces down");
+        assert!(
+            a.at(5, 10) < b.at(5, 10),
+            "a face rising to the top faces down"
+        );
     }
 
     #[test]

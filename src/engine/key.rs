@@ -101,7 +101,7 @@ mod tests {
 
     #[test]
     fn key_depends_on_params_inputs_and_scale_only() {
-        let def = find("export_stl").unwrap();
+        let def = find("relief").unwrap();
         let params: Vec<ParamValue> = def
             .params()
             .iter()

@@ -86,7 +86,7 @@ impl Graph {
                     Some(&port.node),
                     format!(
                         "output `{name}` must name the `file` port of an export node \
-                         (such as save_height or export_stl), not `{port}` ({ty})"
+                         (such as export_height or export_stl), not `{port}` ({ty})"
                     ),
                 ));
             }

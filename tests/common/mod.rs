@@ -215,54 +215,20 @@ pub fn files_in(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// Checks a binary STL is a closed, consistently oriented 2-manifold with
-/// positive volume (each directed edge once, its reverse once), returning
-/// (triangles, bounding box min, max).
+/// Reads a binary STL back (stl_io merges equal positions into shared
+/// vertices) and checks it with the nodes crate's independent mesh validator:
+/// closed, 2-manifold, outward, Euler characteristic 2. Returns the triangle
+/// count and the bounding box.
 pub fn check_watertight_stl(bytes: &[u8]) -> (usize, [f32; 3], [f32; 3]) {
-    use std::collections::HashMap;
-    let mesh = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).unwrap();
-    let mut edges: HashMap<(usize, usize), u32> = HashMap::new();
-    let mut volume = 0f64;
-    for f in &mesh.faces {
-        let v = f.vertices;
-        assert!(
-            v[0] != v[1] && v[1] != v[2] && v[0] != v[2],
-            "degenerate face"
-        );
-        for k in 0..3 {
-            *edges.entry((v[k], v[(k + 1) % 3])).or_default() += 1;
-        }
-        let p = v.map(|i| {
-            let q = mesh.vertices[i];
-            [q[0] as f64, q[1] as f64, q[2] as f64]
-        });
-        volume += (p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1])
-            - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0])
-            + p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0]))
-            / 6.0;
-    }
-    for (&(a, b), &n) in &edges {
-        assert_eq!(n, 1, "edge {a}->{b} is used {n} times");
-        assert_eq!(
-            edges.get(&(b, a)),
-            Some(&1),
-            "edge {a}->{b} has no opposite twin"
-        );
-    }
-    let e = edges.len() / 2;
-    assert_eq!(
-        mesh.vertices.len() as i64 - e as i64 + mesh.faces.len() as i64,
-        2,
-        "Euler characteristic of a sphere"
-    );
-    assert!(volume > 0.0, "normals point inwards");
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for v in &mesh.vertices {
-        for k in 0..3 {
-            lo[k] = lo[k].min(v[k]);
-            hi[k] = hi[k].max(v[k]);
-        }
-    }
-    (mesh.faces.len(), lo, hi)
+    let stl = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).unwrap();
+    let mesh = rilievo::nodes::value::Mesh {
+        vertices: stl.vertices.iter().map(|v| v.0).collect(),
+        triangles: stl
+            .faces
+            .iter()
+            .map(|f| f.vertices.map(|i| i as u32))
+            .collect(),
+    };
+    let r = rilievo::nodes::mesh::validate(&mesh).unwrap_or_else(|e| panic!("STL: {e}"));
+    (r.triangles, r.min, r.max)
 }

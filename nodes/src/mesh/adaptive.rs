@@ -137,11 +137,17 @@ fn tiling(h: &Raster<f32>, max_error: f64, tile_samples: usize) -> Tiling {
         .data()
         .iter()
         .enumerate()
-        .fold((0usize, f32::NEG_INFINITY), |b, (i, &z)| if z > b.1 { (i, z) } else { b })
+        .fold((0usize, f32::NEG_INFINITY), |b, (i, &z)| {
+            if z > b.1 { (i, z) } else { b }
+        })
         .0;
     let top = [(top % w) as u32, (top / w) as u32];
     // The segment index `s` with cuts[s] <= v <= cuts[s + 1].
-    let segment = |cuts: &[u32], v: u32| cuts.partition_point(|&c| c <= v).saturating_sub(1).min(cuts.len() - 2);
+    let segment = |cuts: &[u32], v: u32| {
+        cuts.partition_point(|&c| c <= v)
+            .saturating_sub(1)
+            .min(cuts.len() - 2)
+    };
     let (tk, tl) = (segment(&xs, top[0]), segment(&ys, top[1]));
     let on_vertical = top[0] == xs[tk] && tk > 0;
     let on_horizontal = top[1] == ys[tl] && tl > 0;
@@ -164,12 +170,12 @@ fn tiling(h: &Raster<f32>, max_error: f64, tile_samples: usize) -> Tiling {
         .par_iter()
         .map(|&(vert, k, l)| {
             if vert {
-                let f = (on_vertical && !on_horizontal && k == tk && l == tl)
-                    .then(|| top[1] - ys[l]);
+                let f =
+                    (on_vertical && !on_horizontal && k == tk && l == tl).then(|| top[1] - ys[l]);
                 simplify_line(h, [xs[k], ys[l]], [0, 1], ys[l + 1] - ys[l], max_error, f)
             } else {
-                let f = (on_horizontal && !on_vertical && k == tk && l == tl)
-                    .then(|| top[0] - xs[k]);
+                let f =
+                    (on_horizontal && !on_vertical && k == tk && l == tl).then(|| top[0] - xs[k]);
                 simplify_line(h, [xs[k], ys[l]], [1, 0], xs[k + 1] - xs[k], max_error, f)
             }
         })
@@ -308,7 +314,9 @@ pub fn adaptive_surface(
     if max_triangles < MIN_SOLID_TRIANGLES {
         return Err(crate::node::param_error(
             "max_triangles",
-            format!("is {max_triangles}, but the smallest solid has {MIN_SOLID_TRIANGLES} triangles"),
+            format!(
+                "is {max_triangles}, but the smallest solid has {MIN_SOLID_TRIANGLES} triangles"
+            ),
         ));
     }
     let mut plan = tiling(h, max_error, tile_samples);
@@ -336,7 +344,14 @@ pub fn adaptive_surface(
         jobs.par_iter()
             .with_max_len(1)
             .map(|&(i, limit)| {
-                let m = run_tile(h, plan.tiles[i], &plan.fixed[i], max_error, limit, &keep_going);
+                let m = run_tile(
+                    h,
+                    plan.tiles[i],
+                    &plan.fixed[i],
+                    max_error,
+                    limit,
+                    &keep_going,
+                );
                 done.fetch_add(1, Ordering::Relaxed);
                 m
             })
@@ -427,7 +442,10 @@ mod tests {
         // A tent: 0 at both ends, 10 in the middle.
         let h = Raster::from_fn(21, 1, |x, _| 10.0 - (x as f32 - 10.0).abs());
         let (pts, e) = simplify_line(&h, [0, 0], [1, 0], 20, 0.01, None);
-        assert_eq!(simplify_line(&h, [0, 0], [1, 0], 20, 0.01, Some(4)).0, vec![[4, 0], [10, 0]]);
+        assert_eq!(
+            simplify_line(&h, [0, 0], [1, 0], 20, 0.01, Some(4)).0,
+            vec![[4, 0], [10, 0]]
+        );
         assert_eq!(pts, vec![[10, 0]]);
         assert!(e < 1e-9);
     }
@@ -466,13 +484,16 @@ mod tests {
         let h = field(100, 80);
         let ok = |_| Ok(());
         let full = adaptive_surface(&h, 0.01, u64::MAX, 2000, &ok).unwrap();
-        let count = |s: &Surface| {
-            solid_triangles(s.points.len() as u64, s.border_count(100, 80) as u64)
-        };
+        let count =
+            |s: &Surface| solid_triangles(s.points.len() as u64, s.border_count(100, 80) as u64);
         let n = count(&full);
         let budget = n / 3;
         let cut = adaptive_surface(&h, 0.01, budget, 2000, &ok).unwrap();
-        assert!(count(&cut) <= budget && count(&cut) + 4 > budget, "{} vs {budget}", count(&cut));
+        assert!(
+            count(&cut) <= budget && count(&cut) + 4 > budget,
+            "{} vs {budget}",
+            count(&cut)
+        );
         assert!(cut.max_error > 0.01 && cut.max_error < 1.0);
         // The same for any tile size as far as the budget goes.
         let one = adaptive_surface(&h, 0.01, budget, usize::MAX, &ok).unwrap();

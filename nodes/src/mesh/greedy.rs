@@ -371,10 +371,22 @@ impl<'a> Greedy<'a> {
         let dzdy = (bx * (zc - za) - cx * (zb - za)) / det;
         let tile = self.tile;
         let [lock_l, lock_t, lock_r, lock_b] = tile.locked;
-        let ylo = a[1].min(b[1]).min(c[1]).max(i64::from(tile.y0) + i64::from(lock_t));
-        let yhi = a[1].max(b[1]).max(c[1]).min(i64::from(tile.y1) - i64::from(lock_b));
-        let xlo0 = a[0].min(b[0]).min(c[0]).max(i64::from(tile.x0) + i64::from(lock_l));
-        let xhi0 = a[0].max(b[0]).max(c[0]).min(i64::from(tile.x1) - i64::from(lock_r));
+        let ylo = a[1]
+            .min(b[1])
+            .min(c[1])
+            .max(i64::from(tile.y0) + i64::from(lock_t));
+        let yhi = a[1]
+            .max(b[1])
+            .max(c[1])
+            .min(i64::from(tile.y1) - i64::from(lock_b));
+        let xlo0 = a[0]
+            .min(b[0])
+            .min(c[0])
+            .max(i64::from(tile.x0) + i64::from(lock_l));
+        let xhi0 = a[0]
+            .max(b[0])
+            .max(c[0])
+            .min(i64::from(tile.x1) - i64::from(lock_r));
         // Edge (p → q) keeps the samples with (qx-px)(y-py) - (qy-py)(x-px) >= 0.
         let edges = [(a, b), (b, c), (c, a)].map(|(p, q)| (p, q[0] - p[0], q[1] - p[1]));
         let mut best = (0.0f64, NONE);
@@ -431,7 +443,11 @@ impl<'a> Greedy<'a> {
 
     /// Refines until the bound holds, `limit` insertions were made, or
     /// `keep_going` returns false (checked every 1024 insertions).
-    pub fn refine(&mut self, limit: usize, mut keep_going: impl FnMut(usize) -> bool) -> Vec<Insertion> {
+    pub fn refine(
+        &mut self,
+        limit: usize,
+        mut keep_going: impl FnMut(usize) -> bool,
+    ) -> Vec<Insertion> {
         self.touched.extend(0..self.tris.len() as u32);
         self.rescan_touched();
         let mut done = Vec::new();
@@ -446,7 +462,8 @@ impl<'a> Greedy<'a> {
             let s = self.cand[e.tri as usize].1 as usize;
             let p = [(s % self.stride) as u32, (s / self.stride) as u32];
             let tile = self.tile;
-            let on_border = p[0] == tile.x0 || p[0] == tile.x1 || p[1] == tile.y0 || p[1] == tile.y1;
+            let on_border =
+                p[0] == tile.x0 || p[0] == tile.x1 || p[1] == tile.y0 || p[1] == tile.y1;
             if self.insert(e.tri, p) {
                 done.push(Insertion {
                     error: e.error,
@@ -468,7 +485,11 @@ impl<'a> Greedy<'a> {
     pub fn finish(self, insertions: Vec<Insertion>) -> TileMesh {
         let max_error = self.cand.iter().map(|c| c.0).fold(0.0, f64::max);
         TileMesh {
-            points: self.pts.iter().map(|p| [p[0] as u32, p[1] as u32]).collect(),
+            points: self
+                .pts
+                .iter()
+                .map(|p| [p[0] as u32, p[1] as u32])
+                .collect(),
             triangles: self.tris.iter().map(|t| t.v).collect(),
             insertions,
             max_error,

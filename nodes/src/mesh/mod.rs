@@ -99,7 +99,11 @@ pub fn build_mesh(
             message: format!("has {bad} samples that are not finite numbers"),
         });
     }
-    let lowest = height_mm.data().iter().copied().fold(f32::INFINITY, f32::min);
+    let lowest = height_mm
+        .data()
+        .iter()
+        .copied()
+        .fold(f32::INFINITY, f32::min);
     if f64::from(lowest) <= -opts.base_mm {
         return Err(param_error(
             "base_mm",
@@ -167,8 +171,16 @@ pub fn build_mesh(
 pub struct MeshNode;
 
 const INPUTS: &[PortSpec] = &[
-    PortSpec::new("height", PortType::Height, "heights in mm above the base (a relief node's output)"),
-    PortSpec::new("pitch_mm", PortType::Scalar, "spacing of the samples in mm (a relief node's output)"),
+    PortSpec::new(
+        "height",
+        PortType::Height,
+        "heights in mm above the base (a relief node's output)",
+    ),
+    PortSpec::new(
+        "pitch_mm",
+        PortType::Scalar,
+        "spacing of the samples in mm (a relief node's output)",
+    ),
 ];
 const OUTPUTS: &[PortSpec] = &[PortSpec::new(
     "mesh",
@@ -265,21 +277,23 @@ impl Node for MeshNode {
         let (w, ht) = h.size();
         let m = &built.mesh;
         let zmax = m.vertices.iter().map(|v| v[2]).fold(0f32, f32::max);
-        Ok(Outputs::new(vec![Value::Mesh(Arc::new(built.mesh.clone()))])
-            .with_stat("triangles", Stat::Int(m.triangles.len() as i64))
-            .with_stat("vertices", Stat::Int(m.vertices.len() as i64))
-            .with_stat("top_triangles", Stat::Int(built.top_triangles as i64))
-            .with_stat("max_error_mm", Stat::Float(built.max_error_mm))
-            .with_stat("tiles", Stat::Int(built.tiles as i64))
-            .with_stat(
-                "size_mm",
-                Stat::Text(format!(
-                    "{:.2} x {:.2} x {:.2}",
-                    (w - 1) as f64 * pitch,
-                    (ht - 1) as f64 * pitch,
-                    zmax
-                )),
-            ))
+        Ok(
+            Outputs::new(vec![Value::Mesh(Arc::new(built.mesh.clone()))])
+                .with_stat("triangles", Stat::Int(m.triangles.len() as i64))
+                .with_stat("vertices", Stat::Int(m.vertices.len() as i64))
+                .with_stat("top_triangles", Stat::Int(built.top_triangles as i64))
+                .with_stat("max_error_mm", Stat::Float(built.max_error_mm))
+                .with_stat("tiles", Stat::Int(built.tiles as i64))
+                .with_stat(
+                    "size_mm",
+                    Stat::Text(format!(
+                        "{:.2} x {:.2} x {:.2}",
+                        (w - 1) as f64 * pitch,
+                        (ht - 1) as f64 * pitch,
+                        zmax
+                    )),
+                ),
+        )
     }
 }
 
@@ -340,11 +354,24 @@ mod tests {
     #[test]
     fn flat_map_volume_is_a_box() {
         let h = Raster::filled(11, 6, 0.0f32);
-        let b = build_mesh(&h, 10.0, &opts(MeshMode::Grid, 0.1), &Limits::default(), &ok).unwrap();
+        let b = build_mesh(
+            &h,
+            10.0,
+            &opts(MeshMode::Grid, 0.1),
+            &Limits::default(),
+            &ok,
+        )
+        .unwrap();
         let r = validate(&b.mesh).unwrap();
         assert!((r.volume_mm3 - 100.0 * 50.0 * 3.0).abs() < 1e-2);
-        let a = build_mesh(&h, 10.0, &opts(MeshMode::Adaptive, 0.1), &Limits::default(), &ok)
-            .unwrap();
+        let a = build_mesh(
+            &h,
+            10.0,
+            &opts(MeshMode::Adaptive, 0.1),
+            &Limits::default(),
+            &ok,
+        )
+        .unwrap();
         let r = validate(&a.mesh).unwrap();
         assert!((r.volume_mm3 - 100.0 * 50.0 * 3.0).abs() < 1e-2);
         assert_eq!(a.top_triangles, 2);
@@ -355,15 +382,25 @@ mod tests {
         // Two tiles (the map is larger than one tile) and several bounds.
         let h = field(2400, 1100, 7);
         for e in [0.008, 0.08, 0.5] {
-            let b = build_mesh(&h, 0.3, &opts(MeshMode::Adaptive, e), &Limits::default(), &ok)
-                .unwrap();
+            let b = build_mesh(
+                &h,
+                0.3,
+                &opts(MeshMode::Adaptive, e),
+                &Limits::default(),
+                &ok,
+            )
+            .unwrap();
             check_solid(&b.mesh, &h, 0.3, 3.0);
             let d = max_deviation(&b.mesh, &h, 0.3, 3.0).unwrap();
             assert!(d <= e + 1e-5, "error {e}: measured {d}");
             assert!(b.max_error_mm <= e && d <= b.max_error_mm + 1e-5);
             assert!(b.tiles > 1);
             // Far fewer triangles than the grid.
-            assert!(b.mesh.triangles.len() * 20 < 2 * 2399 * 1099, "{}", b.mesh.triangles.len());
+            assert!(
+                b.mesh.triangles.len() * 20 < 2 * 2399 * 1099,
+                "{}",
+                b.mesh.triangles.len()
+            );
         }
     }
 
@@ -376,7 +413,11 @@ mod tests {
         check_solid(&b.mesh, &h, 1.0, 3.0);
         assert!(b.mesh.triangles.len() <= 5000 && b.mesh.triangles.len() > 4900);
         let d = max_deviation(&b.mesh, &h, 1.0, 3.0).unwrap();
-        assert!(d > 0.001 && (d - b.max_error_mm).abs() < 1e-4, "{d} {}", b.max_error_mm);
+        assert!(
+            d > 0.001 && (d - b.max_error_mm).abs() < 1e-4,
+            "{d} {}",
+            b.max_error_mm
+        );
     }
 
     #[test]
@@ -411,8 +452,14 @@ mod tests {
     fn cancellation_stops_the_adaptive_mesh() {
         let h = field(400, 300, 1);
         let stop = |_: f32| Err(NodeError::Cancelled);
-        let e = build_mesh(&h, 1.0, &opts(MeshMode::Adaptive, 0.0001), &Limits::default(), &stop)
-            .unwrap_err();
+        let e = build_mesh(
+            &h,
+            1.0,
+            &opts(MeshMode::Adaptive, 0.0001),
+            &Limits::default(),
+            &stop,
+        )
+        .unwrap_err();
         assert_eq!(e, NodeError::Cancelled);
     }
 }

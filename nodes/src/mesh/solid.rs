@@ -35,7 +35,12 @@ fn loop_position(p: [u32; 2], w: u32, h: u32) -> Option<u64> {
 
 /// Adds walls and the bottom under the top vertices `border`, given in loop
 /// order (counter-clockwise from above); `centre` is the bottom's centre.
-fn close(vertices: &mut Vec<[f32; 3]>, triangles: &mut Vec<[u32; 3]>, border: &[u32], centre: [f32; 2]) {
+fn close(
+    vertices: &mut Vec<[f32; 3]>,
+    triangles: &mut Vec<[u32; 3]>,
+    border: &[u32],
+    centre: [f32; 2],
+) {
     let base = vertices.len() as u32;
     for &b in border {
         let [x, y, _] = vertices[b as usize];
@@ -72,7 +77,11 @@ pub fn surface_solid(surface: &Surface, h: &Raster<f32>, pitch: f64, base: f64) 
         .map(|&[x, y]| top_vertex(x, y, *h.at(x as usize, y as usize), ht, pitch, base))
         .collect();
     // Sample coordinates have y down, the mesh y up: reverse each triangle.
-    let mut triangles: Vec<[u32; 3]> = surface.triangles.iter().map(|t| [t[0], t[2], t[1]]).collect();
+    let mut triangles: Vec<[u32; 3]> = surface
+        .triangles
+        .iter()
+        .map(|t| [t[0], t[2], t[1]])
+        .collect();
     let mut border: Vec<(u64, u32)> = surface
         .points
         .iter()

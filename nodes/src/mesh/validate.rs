@@ -247,9 +247,19 @@ pub fn max_deviation(
         let to_y = |v: f64| (h - 1) as f64 - v / pitch_mm;
         let xs = [a[0], b[0], c[0]].map(to_x);
         let ys = [a[1], b[1], c[1]].map(to_y);
-        let x0 = xs.iter().copied().fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let x0 = xs
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            .max(0.0) as usize;
         let x1 = (xs.iter().copied().fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(w - 1);
-        let y0 = ys.iter().copied().fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let y0 = ys
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            .max(0.0) as usize;
         let y1 = (ys.iter().copied().fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(h - 1);
         for y in y0..=y1 {
             for x in x0..=x1 {
@@ -331,7 +341,11 @@ mod tests {
 
         let mut m = tetra();
         m.vertices[3] = [0.5, 0.5, 0.0];
-        assert!(validate(&m).unwrap_err().contains("zero area"), "{:?}", validate(&m));
+        assert!(
+            validate(&m).unwrap_err().contains("zero area"),
+            "{:?}",
+            validate(&m)
+        );
 
         let mut m = tetra();
         m.vertices.push([5.0; 3]);
@@ -344,16 +358,23 @@ mod tests {
         // Two tetrahedra: closed and oriented, but two pieces (Euler 4).
         let mut m = tetra();
         let t2 = tetra();
-        m.vertices.extend(t2.vertices.iter().map(|p| p.map(|c| c + 3.0)));
-        m.triangles.extend(t2.triangles.iter().map(|t| t.map(|i| i + 4)));
+        m.vertices
+            .extend(t2.vertices.iter().map(|p| p.map(|c| c + 3.0)));
+        m.triangles
+            .extend(t2.triangles.iter().map(|t| t.map(|i| i + 4)));
         assert!(validate(&m).unwrap_err().contains("more than one piece"));
 
         // Two tetrahedra sharing one vertex: edges fine, vertex not manifold.
         let mut m = tetra();
-        m.vertices.extend([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]);
-        m.triangles.extend([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]]);
-        assert!(validate(&m).unwrap_err().contains("not manifold"), "{:?}", validate(&m));
-
+        m.vertices
+            .extend([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]);
+        m.triangles
+            .extend([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]]);
+        assert!(
+            validate(&m).unwrap_err().contains("not manifold"),
+            "{:?}",
+            validate(&m)
+        );
     }
 
     #[test]
@@ -361,6 +382,10 @@ mod tests {
         let mut m = tetra();
         m.vertices.push([0.0; 3]);
         m.triangles[0] = [4, 2, 1];
-        assert!(validate(&m).unwrap_err().contains("same position"), "{:?}", validate(&m));
+        assert!(
+            validate(&m).unwrap_err().contains("same position"),
+            "{:?}",
+            validate(&m)
+        );
     }
 }
