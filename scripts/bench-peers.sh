@@ -22,7 +22,7 @@ declare -A BENCH=(
   [inflate]="volume inflate"
   [sfs]="sfs sfs"
   [blend]="relief blend"
-  [stl]="relief stl"
+  [stl]="mesh stl"
 )
 echo "load: $(uptime)"
 for step in "$@"; do

@@ -173,7 +173,7 @@ pub fn relief(
         ));
     }
     // Picture size inside the frame, from the binding dimension.
-    let from_w = (w > 0.0).then(|| w - 2.0 * f);
+    let from_w = (w > 0.0).then_some(w - 2.0 * f);
     let from_h = (ht > 0.0).then(|| (ht - 2.0 * f) / aspect);
     let (pic_w, along_width) = match (from_w, from_h) {
         (Some(a), Some(b)) if b < a => (b, false),

@@ -506,9 +506,9 @@ fn row_max(row: &[f32], z0: f64, dz: f64) -> f64 {
     let mut chunks = row.chunks_exact(LANES);
     let mut k0 = 0.0;
     for ch in &mut chunks {
-        for l in 0..LANES {
-            let e = (f64::from(ch[l]) - (z0 + dz * (k0 + l as f64))).abs();
-            acc[l] = if e > acc[l] { e } else { acc[l] };
+        for (l, (a, &h)) in acc.iter_mut().zip(ch).enumerate() {
+            let e = (f64::from(h) - (z0 + dz * (k0 + l as f64))).abs();
+            *a = if e > *a { e } else { *a };
         }
         k0 += LANES as f64;
     }
@@ -529,8 +529,8 @@ fn row_argmax(row: &[f32], z0: f64, dz: f64, m: f64) -> usize {
     let mut k0 = 0.0;
     let mut base = 0;
     for ch in &mut chunks {
-        for l in 0..LANES {
-            let e = (f64::from(ch[l]) - (z0 + dz * (k0 + l as f64))).abs();
+        for (l, &h) in ch.iter().enumerate() {
+            let e = (f64::from(h) - (z0 + dz * (k0 + l as f64))).abs();
             if e == m {
                 return base + l;
             }

@@ -114,24 +114,34 @@ pub fn grid_triangles(w: usize, h: usize) -> u64 {
 /// The regular grid solid: one vertex per sample, two triangles per cell.
 pub fn grid_solid(h: &Raster<f32>, pitch: f64, base: f64) -> Mesh {
     let (w, ht) = h.size();
-    let n_top = w * ht;
     let n_border = 2 * (w - 1) + 2 * (ht - 1);
-    let mut vertices: Vec<[f32; 3]> = Vec::with_capacity(n_top + n_border + 1);
-    vertices.par_extend(h.par_rows().flat_map_iter(|(y, row)| {
-        row.iter()
-            .enumerate()
-            .map(move |(x, &z)| top_vertex(x as u32, y as u32, z, ht, pitch, base))
-    }));
+    // Filled in place by rows (indexed chunks): each page is written once,
+    // by the thread that first touches it.
+    let mut vertices = vec![[0f32; 3]; w * ht];
+    vertices
+        .par_chunks_mut(w)
+        .zip(h.par_rows())
+        .for_each(|(out, (y, row))| {
+            for (x, (v, &z)) in out.iter_mut().zip(row).enumerate() {
+                *v = top_vertex(x as u32, y as u32, z, ht, pitch, base);
+            }
+        });
+    vertices.reserve_exact(n_border + 1);
     let idx = |x: usize, y: usize| (y * w + x) as u32;
-    let mut triangles: Vec<[u32; 3]> = Vec::with_capacity(grid_triangles(w, ht) as usize);
+    let mut triangles = vec![[0u32; 3]; 2 * (w - 1) * (ht - 1)];
     // Cell (x, y): a = (x, y), b = (x+1, y), c = (x, y+1), d = (x+1, y+1) in
     // sample coordinates; (a, c, b) and (b, c, d) face up in the mesh frame.
-    triangles.par_extend((0..ht - 1).into_par_iter().flat_map_iter(|y| {
-        (0..w - 1).flat_map(move |x| {
-            let (a, b, c, d) = (idx(x, y), idx(x + 1, y), idx(x, y + 1), idx(x + 1, y + 1));
-            [[a, c, b], [b, c, d]]
-        })
-    }));
+    triangles
+        .par_chunks_mut(2 * (w - 1))
+        .enumerate()
+        .for_each(|(y, out)| {
+            for (x, pair) in out.chunks_exact_mut(2).enumerate() {
+                let (a, b, c, d) = (idx(x, y), idx(x + 1, y), idx(x, y + 1), idx(x + 1, y + 1));
+                pair[0] = [a, c, b];
+                pair[1] = [b, c, d];
+            }
+        });
+    triangles.reserve_exact(3 * n_border);
     let mut border: Vec<u32> = Vec::with_capacity(n_border);
     border.extend((0..w - 1).map(|x| idx(x, ht - 1)));
     border.extend((1..ht).rev().map(|y| idx(w - 1, y)));
