@@ -26,12 +26,20 @@ fn main() {
         .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     let range = f64::from(hi - lo);
     let ok = |_| Ok(());
-    for threads in [2] {
+    let fracs: Vec<f64> = match std::env::var("FRACS") {
+        Ok(v) => v.split(',').filter_map(|x| x.parse().ok()).collect(),
+        Err(_) => vec![0.0002, 0.001, 0.01],
+    };
+    let threads: Vec<usize> = match std::env::var("THREADS") {
+        Ok(v) => v.split(',').filter_map(|x| x.parse().ok()).collect(),
+        Err(_) => vec![1, 2],
+    };
+    for threads in threads.iter().copied() {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
-        for frac in [0.0002, 0.001, 0.01] {
+        for frac in fracs.iter().copied() {
             let t = Instant::now();
             let s =
                 pool.install(|| adaptive_surface(&z, frac * range, u64::MAX, tile, &ok).unwrap());

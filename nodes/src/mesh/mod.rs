@@ -338,6 +338,21 @@ mod tests {
             );
         }
         assert_eq!(r.min, [0.0; 3]);
+        // Top vertices sit exactly on height samples.
+        for v in m.vertices.iter().filter(|v| v[2] > 0.0) {
+            let x = (f64::from(v[0]) / pitch).round();
+            let y = (ht - 1) as f64 - (f64::from(v[1]) / pitch).round();
+            assert!(
+                (f64::from(v[0]) - x * pitch).abs() < 1e-3,
+                "{v:?} is between samples"
+            );
+            let z = *h.at(x as usize, y as usize);
+            assert_eq!(
+                v[2],
+                (base + f64::from(z)) as f32,
+                "{v:?} is off its sample"
+            );
+        }
         r
     }
 
@@ -418,6 +433,39 @@ mod tests {
             "{d} {}",
             b.max_error_mm
         );
+    }
+
+    #[test]
+    fn a_framed_relief_meshes_into_a_valid_solid_of_the_requested_size() {
+        use crate::relief::{ReliefSize, relief};
+        let src = Raster::from_vec(300, 160, rilievo_synth::relief_field(300, 160, 5)).unwrap();
+        let size = ReliefSize {
+            width_mm: 200.0,
+            height_mm: 0.0,
+            depth_mm: 6.0,
+            pitch_mm: 0.4,
+            frame_mm: 8.0,
+            frame_height_mm: 7.0,
+        };
+        let r = relief(&src, &size, 1.0, &Limits::default()).unwrap();
+        for mode in [MeshMode::Adaptive, MeshMode::Grid] {
+            let b = build_mesh(
+                &r.height_mm,
+                r.pitch_mm,
+                &opts(mode, 0.02),
+                &Limits::default(),
+                &ok,
+            )
+            .unwrap();
+            let rep = check_solid(&b.mesh, &r.height_mm, r.pitch_mm, 3.0);
+            assert!((f64::from(rep.size()[0]) - 200.0).abs() < 1e-3);
+            assert!(
+                (f64::from(rep.max[2]) - 10.0).abs() < 1e-5,
+                "the 7 mm rim on a 3 mm base"
+            );
+            let d = max_deviation(&b.mesh, &r.height_mm, r.pitch_mm, 3.0).unwrap();
+            assert!(d <= 0.02 + 1e-5, "{d}");
+        }
     }
 
     #[test]
