@@ -1,5 +1,5 @@
 //! Fabrication benches: the regular grid solid of a height map written as
-//! binary STL (1 MP and 20 MP = 40M triangles; peer: numpy-stl,
+//! binary STL (0.79 MP and 20 MP = 40M triangles; peer: numpy-stl,
 //! `peer_pipeline.py stl`, which also builds the solid and writes the file),
 //! and the adaptive mesh on the synthetic relief field (floor ramp, smooth
 //! bumps, plateau figures with steep steps) at 2 MP and 20 MP for maximum
@@ -36,7 +36,8 @@ fn bench_stl(c: &mut Criterion) {
     std::fs::create_dir_all(&dir).unwrap();
     let ok = |_| Ok(());
     let head = header(Some([7; 32]));
-    for (name, w, h) in [("1MP", 1024, 1024), ("20MP", 5472, 3648)] {
+    // The peer's sizes: 1024x768 (0.79 MP) and the 20 MP camera frame.
+    for (name, w, h) in [("0.79MP", 1024, 768), ("20MP", 5472, 3648)] {
         let z = field_mm(w, h);
         let grid = opts(MeshMode::Grid, 0.05);
         let lim = Limits::default();
@@ -50,16 +51,25 @@ fn bench_stl(c: &mut Criterion) {
         drop(mesh);
         // What the graph does: mesh node, export node, then the engine's
         // write through a temporary file and a rename in the output folder.
+        // `write_new`: no earlier output (removed first, inside the timing, as
+        // the peer truncates its file); `write_replace`: renamed over the
+        // previous run's file, so the page cache holds both until the rename.
         let (tmp, out) = (dir.join(".relief.stl.tmp"), dir.join("relief.stl"));
-        g.bench_function(format!("solid+encode+write/{name}"), |b| {
-            b.iter(|| {
-                let m = build_mesh(&z, 0.1, &grid, &lim, &ok).unwrap().mesh;
-                let bytes = encode_stl(&m, head.as_bytes(), u64::MAX).unwrap();
-                drop(m);
-                std::fs::write(&tmp, &bytes).unwrap();
-                std::fs::rename(&tmp, &out).unwrap();
-            })
-        });
+        for replace in [false, true] {
+            let label = if replace { "write_replace" } else { "write_new" };
+            g.bench_function(format!("solid+encode+{label}/{name}"), |b| {
+                b.iter(|| {
+                    if !replace {
+                        let _ = std::fs::remove_file(&out);
+                    }
+                    let m = build_mesh(&z, 0.1, &grid, &lim, &ok).unwrap().mesh;
+                    let bytes = encode_stl(&m, head.as_bytes(), u64::MAX).unwrap();
+                    drop(m);
+                    std::fs::write(&tmp, &bytes).unwrap();
+                    std::fs::rename(&tmp, &out).unwrap();
+                })
+            });
+        }
         let _ = std::fs::remove_file(&out);
     }
     g.finish();

@@ -277,23 +277,21 @@ impl Node for MeshNode {
         let (w, ht) = h.size();
         let m = &built.mesh;
         let zmax = m.vertices.iter().map(|v| v[2]).fold(0f32, f32::max);
-        Ok(
-            Outputs::new(vec![Value::Mesh(Arc::new(built.mesh.clone()))])
-                .with_stat("triangles", Stat::Int(m.triangles.len() as i64))
-                .with_stat("vertices", Stat::Int(m.vertices.len() as i64))
-                .with_stat("top_triangles", Stat::Int(built.top_triangles as i64))
-                .with_stat("max_error_mm", Stat::Float(built.max_error_mm))
-                .with_stat("tiles", Stat::Int(built.tiles as i64))
-                .with_stat(
-                    "size_mm",
-                    Stat::Text(format!(
-                        "{:.2} x {:.2} x {:.2}",
-                        (w - 1) as f64 * pitch,
-                        (ht - 1) as f64 * pitch,
-                        zmax
-                    )),
-                ),
-        )
+        let (nt, nv) = (m.triangles.len() as i64, m.vertices.len() as i64);
+        let size = format!(
+            "{:.2} x {:.2} x {:.2}",
+            (w - 1) as f64 * pitch,
+            (ht - 1) as f64 * pitch,
+            zmax
+        );
+        // Moved, not cloned: a grid solid can be hundreds of MB.
+        Ok(Outputs::new(vec![Value::Mesh(Arc::new(built.mesh))])
+            .with_stat("triangles", Stat::Int(nt))
+            .with_stat("vertices", Stat::Int(nv))
+            .with_stat("top_triangles", Stat::Int(built.top_triangles as i64))
+            .with_stat("max_error_mm", Stat::Float(built.max_error_mm))
+            .with_stat("tiles", Stat::Int(built.tiles as i64))
+            .with_stat("size_mm", Stat::Text(size)))
     }
 }
 
