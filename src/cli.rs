@@ -35,6 +35,10 @@ enum Command {
     Validate {
         /// The graph file (.ron).
         graph: PathBuf,
+        /// Rewrite the file in canonical form (sorted nodes and parameters,
+        /// the layout the editor saves) when it is valid and not already so.
+        #[arg(long)]
+        canonical: bool,
     },
     /// List the node kinds with their ports and parameters.
     Nodes {
@@ -134,8 +138,16 @@ pub fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run_graph(args),
-        Command::Validate { graph } => {
+        Command::Validate { graph, canonical } => {
             let g = graph::file::load(&graph)?;
+            if canonical {
+                let text = graph::file::to_string(&g);
+                if std::fs::read_to_string(&graph).ok().as_deref() != Some(text.as_str()) {
+                    crate::output::write_atomic(&graph, text.as_bytes())
+                        .map_err(CliError::failed)?;
+                    println!("{}: rewritten in canonical form", graph.display());
+                }
+            }
             let unbound: Vec<&str> = g
                 .inputs
                 .iter()

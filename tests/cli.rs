@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use common::*;
 
 fn default_graph() -> String {
-    repo().join("graphs/default.ron").display().to_string()
+    repo().join("graphs/brightness.ron").display().to_string()
 }
 
 fn assert_no_files(dir: &Path) {
@@ -374,6 +374,44 @@ fn the_good_graph_runs() {
     assert!(tmp.path().join("o/h.png").exists());
     let o = rilievo(tmp.path(), &["validate", g.to_str().unwrap()]);
     assert!(text(&o).0.contains("valid (4 nodes, 3 links, 1 outputs"));
+}
+
+#[test]
+fn validate_canonical_rewrites_only_a_valid_file_not_in_canonical_form() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Squeezed onto few lines: valid, but not the canonical layout.
+    let squeezed: String = GOOD.lines().map(str::trim).collect::<Vec<_>>().join(" ");
+    let g = write(tmp.path(), "good.ron", &squeezed);
+    let o = rilievo(
+        tmp.path(),
+        &["validate", "--canonical", g.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("rewritten in canonical form"));
+    let canonical = std::fs::read_to_string(&g).unwrap();
+    assert_ne!(canonical, squeezed);
+    let parsed = rilievo::graph::file::from_str(&canonical, None, tmp.path()).unwrap();
+    assert_eq!(rilievo::graph::file::to_string(&parsed), canonical);
+    // Already canonical: nothing to say, nothing written.
+    let o = rilievo(
+        tmp.path(),
+        &["validate", "--canonical", g.to_str().unwrap()],
+    );
+    assert!(!text(&o).0.contains("rewritten"));
+    // An invalid file is refused and left as it was.
+    let bad = write(
+        tmp.path(),
+        "bad.ron",
+        &squeezed.replace("\"detail\"", "\"detial\""),
+    );
+    let before = std::fs::read_to_string(&bad).unwrap();
+    fails(
+        tmp.path(),
+        &["validate", "--canonical", bad.to_str().unwrap()],
+        2,
+        &["detial"],
+    );
+    assert_eq!(std::fs::read_to_string(&bad).unwrap(), before);
 }
 
 #[test]

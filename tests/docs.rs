@@ -17,7 +17,7 @@ fn readme_has_the_two_commands_and_ci_runs_the_test_command() {
         .unwrap();
     let lines: Vec<&str> = block.lines().collect();
     assert_eq!(lines.len(), 2, "{block}");
-    assert!(lines[0].starts_with("cargo run --release -- run graphs/default.ron --out "));
+    assert!(lines[0].starts_with("cargo run --release -- run graphs/tabitha.ron --out "));
     assert!(
         ci.lines().any(|l| l.trim() == lines[1]),
         "CI does not run `{}`",

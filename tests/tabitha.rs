@@ -1,0 +1,98 @@
+//! The paper's worked example, `graphs/tabitha.ron`, at a preview scale: the
+//! solid is closed and has the prototype's size, and the flat-layered scene
+//! puts the figures where the fresco's perspective does (nearer figures
+//! higher, the distant ones and the buildings low, the sky at 0).
+#![allow(missing_docs, clippy::unwrap_used)]
+
+mod common;
+
+use rilievo::engine::{Engine, EngineConfig, Request};
+use rilievo::graph::{PortRef, file};
+use rilievo_nodes::value::{Labels, Value};
+
+fn port(s: &str) -> PortRef {
+    PortRef::parse(s).unwrap()
+}
+
+/// Median of `z` over the pixels of segment `name`.
+fn median_in(z: &rilievo_nodes::raster::Raster<f32>, labels: &Labels, name: &str) -> f32 {
+    let seg = labels
+        .find(name)
+        .unwrap_or_else(|| panic!("no segment {name}"));
+    let mut v: Vec<f32> = labels
+        .raster
+        .data()
+        .iter()
+        .zip(z.data())
+        .filter(|(l, _)| **l == seg.label)
+        .map(|(_, z)| *z)
+        .collect();
+    assert!(!v.is_empty(), "{name} has no pixels at this scale");
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn tabitha_relief_is_a_closed_solid_with_the_scene_in_depth_order() {
+    let path = common::repo().join("graphs/tabitha.ron");
+    let g = file::load(&path).unwrap();
+    let engine = Engine::new(EngineConfig::default());
+    let mut req = Request::new(&g);
+    req.scale = 0.25;
+    req.targets = vec![
+        port("stl.file"),
+        port("z_scene.z_scene"),
+        port("blend.height"),
+        port("labels.labels"),
+        port("mesh.mesh"),
+    ];
+    let e = engine.evaluate(&req).unwrap();
+    assert!(e.ok(), "{:?}", e.errors());
+
+    // The solid: closed, outward, the paper's 900 mm width, 80 mm of relief
+    // over the 5 mm base.
+    let Some(Value::Mesh(mesh)) = e.value(&g, &port("mesh.mesh")) else {
+        panic!("no mesh")
+    };
+    let report = rilievo_nodes::mesh::validate(mesh).unwrap();
+    assert_eq!(report.euler, 2);
+    let size = report.size();
+    assert!((size[0] - 900.0).abs() < 1e-3, "{size:?}");
+    assert!((size[2] - 85.0).abs() < 1e-3, "{size:?}");
+
+    let Some(Value::Labels(labels)) = e.value(&g, &port("labels.labels")) else {
+        panic!("no labels")
+    };
+    let Some(Value::Height(scene)) = e.value(&g, &port("z_scene.z_scene")) else {
+        panic!("no z_scene")
+    };
+    let m = |name: &str| median_in(scene, labels, name);
+    // The sky is the farthest layer; the façades stand on the far edge of
+    // the piazza; the figures in front are nearer the nearer they stand.
+    assert_eq!(m("sky"), 0.0);
+    assert!(m("background_buildings") > 0.0);
+    for (far, near) in [
+        ("background_buildings", "distant_woman_veiled"),
+        ("distant_woman_veiled", "young_man_left"),
+        ("young_man_left", "st_john_left"),
+        ("st_john_left", "st_peter_left"),
+        ("st_peter_left", "cripple"),
+        ("portico_back_wall", "mourner_blue_turban"),
+        ("mourner_blue_turban", "tabitha_bed"),
+    ] {
+        assert!(m(far) < m(near), "{far} {} vs {near} {}", m(far), m(near));
+    }
+    // Tabitha sits on her bier: the same layer.
+    assert_eq!(m("tabitha"), m("tabitha_bed"));
+
+    // The blend adds volume to the figures only, within the scene's depth.
+    let Some(Value::Height(blend)) = e.value(&g, &port("blend.height")) else {
+        panic!("no blend")
+    };
+    let b = |name: &str| median_in(blend, labels, name);
+    assert!(b("st_peter_left") > m("st_peter_left"));
+    assert_eq!(b("sky"), 0.0);
+    let max_scene = scene.data().iter().copied().fold(0f32, f32::max);
+    let max_blend = blend.data().iter().copied().fold(0f32, f32::max);
+    assert!(max_blend < 1.5 * max_scene, "{max_blend} vs {max_scene}");
+}
