@@ -40,7 +40,10 @@ fn bench_tabitha(c: &mut Criterion) {
     assert!(engine.evaluate(&Request::new(&g)).unwrap().ok());
     let counter = AtomicU64::new(1);
     for (name, targets) in [
-        ("blend_weight_change/relief_height", ports(&["relief.height"])),
+        (
+            "blend_weight_change/relief_height",
+            ports(&["relief.height"]),
+        ),
         (
             "blend_weight_change/height_png_and_preview",
             ports(&["relief.height", "height_png.file", "preview.file"]),

@@ -69,21 +69,29 @@ pub fn blend_heights(
     let (w, h) = z_scene.size();
     let mut out = Raster::filled(w, h, 0.0f32);
     let zero = [0.0f32; 4];
+    // Labels come in runs along a row, and within a run the weights are
+    // constant: each run is Z_scene plus one vectorisable axpy per term, in
+    // Eq. 8's order (a non-finite volume sample adds nothing).
     out.par_rows_mut().for_each(|(y, dst)| {
         let lab = labels.row(y);
-        let sc = z_scene.row(y);
-        dst.copy_from_slice(sc);
-        for (t, term) in terms.iter().enumerate() {
-            if let Some(term) = term {
-                let tr = term.row(y);
-                for x in 0..w {
-                    let wt = weights.table.get(lab[x] as usize).unwrap_or(&zero)[t];
-                    let v = tr[x];
-                    if v.is_finite() {
-                        dst[x] += wt * v;
+        dst.copy_from_slice(z_scene.row(y));
+        let rows = terms.map(|t| t.map(|t| t.row(y)));
+        let mut x = 0;
+        while x < w {
+            let l = lab[x];
+            let end = lab[x..].iter().position(|&m| m != l).map_or(w, |n| x + n);
+            let wt = weights.table.get(l as usize).unwrap_or(&zero);
+            for (t, row) in rows.iter().enumerate() {
+                if let Some(row) = row
+                    && wt[t] != 0.0
+                {
+                    let k = wt[t];
+                    for (d, &z) in dst[x..end].iter_mut().zip(&row[x..end]) {
+                        *d += if z.is_finite() { k * z } else { 0.0 };
                     }
                 }
             }
+            x = end;
         }
     });
     out
