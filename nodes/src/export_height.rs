@@ -16,6 +16,8 @@
 use std::io::Cursor;
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
 use crate::node::{
     EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec, Role,
 };
@@ -57,15 +59,19 @@ pub fn encode_height_png(
     let (w, ht) = h.size();
     let span = range.max - range.min;
     let inv = if span > 0.0 { 65535.0 / span } else { 0.0 };
-    let mut data = Vec::with_capacity(w * ht * 2);
-    for &v in h.data() {
-        let q = if v.is_finite() {
-            ((v - range.min) * inv).round().clamp(0.0, 65535.0) as u16
-        } else {
-            0
-        };
-        data.extend_from_slice(&q.to_be_bytes());
-    }
+    let mut data = vec![0u8; w * ht * 2];
+    data.par_chunks_mut(2 * w.max(1))
+        .zip(h.data().par_chunks(w.max(1)))
+        .for_each(|(dst, src)| {
+            for (d, &v) in dst.chunks_exact_mut(2).zip(src) {
+                let q = if v.is_finite() {
+                    ((v - range.min) * inv).round().clamp(0.0, 65535.0) as u16
+                } else {
+                    0
+                };
+                d.copy_from_slice(&q.to_be_bytes());
+            }
+        });
     let mut out = Vec::new();
     let enc_err = |e: png::EncodingError| NodeError::Invalid(format!("PNG encoding failed: {e}"));
     {

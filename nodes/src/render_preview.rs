@@ -179,6 +179,9 @@ pub fn encode_preview(shading: &Raster<f32>, clay: bool) -> Result<Vec<u8>, Node
             png::ColorType::Grayscale
         });
         enc.set_depth(png::BitDepth::Eight);
+        // Fast deflate: 5-10x quicker than the default level for a file
+        // about 1.3x larger; the preview is re-rendered after every edit.
+        enc.set_compression(png::Compression::Fast);
         enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
         let mut wr = enc.write_header().map_err(err)?;
         wr.write_image_data(&data).map_err(err)?;
