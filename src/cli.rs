@@ -403,6 +403,12 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
         let text = serde_json::to_string_pretty(&json).unwrap_or_default();
         write_atomic(path, text.as_bytes()).map_err(CliError::failed)?;
     }
+    // Nodes that succeeded but want a look (stat `warning`), even when quiet.
+    for (id, n) in &eval.nodes {
+        if let Some(w) = n.stats.get(rilievo_nodes::value::WARNING_STAT) {
+            eprintln!("warning: node `{id}` ({}): {w}", n.kind);
+        }
+    }
     if !args.quiet {
         print!("{}", report::timings_table(&eval));
         for w in &written {

@@ -96,3 +96,53 @@ fn tabitha_relief_is_a_closed_solid_with_the_scene_in_depth_order() {
     let max_blend = blend.data().iter().copied().fold(0f32, f32::max);
     assert!(max_blend < 1.5 * max_scene, "{max_blend} vs {max_scene}");
 }
+
+/// Without its user contacts the portico floor and the cloth fall out of the
+/// touching-plane tree: the run still succeeds, and says so on stderr.
+#[test]
+fn planes_left_out_of_the_tree_are_a_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = common::repo().join("graphs/tabitha.ron");
+    let o = common::rilievo(
+        tmp.path(),
+        &[
+            "run",
+            graph.to_str().unwrap(),
+            "--scale",
+            "0.1",
+            "--set",
+            "tree.masters={}",
+            "--set",
+            "tree.contacts={}",
+            "--out",
+            "o",
+            "--quiet",
+        ],
+    );
+    let (_, err) = common::text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning: node `tree` (plane_tree)")
+            && err.contains("portico_floor is not in the tree")
+            && err.contains("cloth_on_floor"),
+        "{err}"
+    );
+    // The graph as shipped leaves nothing out.
+    let o = common::rilievo(
+        tmp.path(),
+        &[
+            "run",
+            graph.to_str().unwrap(),
+            "--scale",
+            "0.1",
+            "--out",
+            "p",
+            "--quiet",
+        ],
+    );
+    assert!(
+        o.status.success() && o.stderr.is_empty(),
+        "{}",
+        common::text(&o).1
+    );
+}

@@ -36,7 +36,7 @@ use crate::node::{
 };
 use crate::plane_geometry::{Adjacency, SegmentGeometry, segment_geometry};
 use crate::scene::{PlaneClass, Scene, find_segment};
-use crate::value::{Labels, PortType, Stat, Value};
+use crate::value::{Labels, PortType, Stat, Value, WARNING_STAT};
 
 /// The user's annotations for [`plane_tree`], resolved to labels, points in
 /// pixels at the evaluated scale.
@@ -526,7 +526,25 @@ impl Node for PlaneTree {
         let outside = out.planes.len() as i64 - in_tree;
         let deepest = out.planes.iter().filter_map(|p| p.depth).max().unwrap_or(0);
         let report = out.report();
-        Ok(Outputs::new(vec![Value::Scene(Arc::new(out))])
+        let left_out: Vec<&str> = out
+            .notes
+            .iter()
+            .filter(|n| n.contains("is not in the tree") || n.contains("not reachable"))
+            .map(String::as_str)
+            .collect();
+        let warning = (!left_out.is_empty()).then(|| {
+            format!(
+                "{outside} plane(s) outside the touching-plane tree stay at height 0 ({}); \
+                 give them `masters`, `contacts` or `g0_points`",
+                left_out.join("; ")
+            )
+        });
+        let outputs = Outputs::new(vec![Value::Scene(Arc::new(out))]);
+        let outputs = match warning {
+            Some(w) => outputs.with_stat(WARNING_STAT, Stat::Text(w)),
+            None => outputs,
+        };
+        Ok(outputs
             .with_stat("in_tree", Stat::Int(in_tree))
             .with_stat("unreachable", Stat::Int(outside))
             .with_stat("depth", Stat::Int(i64::from(deepest)))

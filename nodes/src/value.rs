@@ -298,6 +298,11 @@ impl Value {
 /// clamped pixels…); they are cached with the outputs and shown in reports.
 pub type Stats = BTreeMap<String, Stat>;
 
+/// The statistic a node sets when it succeeded but its result needs the
+/// user's attention (a plane left out of the scene, say): one sentence that
+/// the command line prints as a warning and the editor shows on the node.
+pub const WARNING_STAT: &str = "warning";
+
 /// One statistic.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Stat {
