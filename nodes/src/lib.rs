@@ -22,7 +22,9 @@
 //!   [`snap_outline`] (with the livewire core the editor uses),
 //!   [`segment_ops`], [`albedo`], [`vanishing_point`], [`classify_planes`],
 //!   [`plane_tree`], [`plane_gradients`], [`primitives`], [`inflate`],
-//!   [`light`], [`detail`], [`blend`], [`save_height`], [`export_stl`].
+//!   [`light`], [`detail`], [`blend`], [`relief`], [`mesh`] (with its
+//!   independent validator, [`mesh::validate()`]), [`export_stl`],
+//!   [`export_height`], [`render_preview`].
 //! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
 //!   (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
@@ -37,6 +39,7 @@ pub mod blend;
 pub mod check;
 pub mod classify_planes;
 pub mod detail;
+pub mod export_height;
 pub mod export_stl;
 pub mod filter;
 pub mod inflate;
@@ -44,14 +47,16 @@ pub mod lab_lightness;
 pub mod light;
 pub mod load_image;
 pub mod load_labels;
+pub mod mesh;
 pub mod node;
 pub mod plane_geometry;
 pub mod plane_gradients;
 pub mod plane_tree;
 pub mod primitives;
 pub mod raster;
+pub mod relief;
+pub mod render_preview;
 pub mod resample;
-pub mod save_height;
 pub mod scene;
 #[cfg(test)]
 mod scene_fixtures;
@@ -90,8 +95,11 @@ pub const ALL: &[&dyn Node] = &[
     &light::Light,
     &detail::Detail,
     &blend::Blend,
-    &save_height::SaveHeight,
+    &relief::ReliefNode,
+    &mesh::MeshNode,
     &export_stl::ExportStl,
+    &export_height::ExportHeight,
+    &render_preview::RenderPreview,
 ];
 
 /// The node of kind `kind`.
