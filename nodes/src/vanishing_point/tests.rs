@@ -262,7 +262,12 @@ fn assert_found(name: &str, file: &str, reference: [f64; 2]) {
 /// intersections lie within 1.1 px of it): (400.1, 164.8) with pixel centres
 /// at integers, i.e. (400.6, 165.3) in our coordinates (the edge-profile fit
 /// of the script gives (400.5, 165.5), se 0.4 px). It lies in the temple's
-/// door, where the painted paving lines meet too.
+/// door. The drawn lines are someone's reading of the painting, not the
+/// painting: four painted paving stripes of the plain copy, fitted the same
+/// way (`scripts/vp_reference/pe_plain.json`), meet at (384.7, 183.9), rms
+/// 6.0 px, se 11.0 px, loo 17.9 px — 24.5 px (2.7 % of the diagonal) lower
+/// left, at the foot of the door. We keep the drawn point, which is exact,
+/// for the tests.
 const PERUGINO_VP: [f64; 2] = [400.6, 165.3];
 
 /// Raphael's *School of Athens* (2560×1986, diagonal 3240 px): 12 lines —
