@@ -14,8 +14,10 @@
 //!   row-major grid every image-like value uses; [`scene`]: the perspective scene.
 //! - [`resample`]: preview-scale resampling shared by the source nodes;
 //!   [`check`]: input checks shared by nodes (matching sizes).
+//! - [`segments`]: dense per-segment numbering shared by the per-segment nodes.
 //! - One module per node, in pipeline order: [`load_image`],
-//!   [`lab_lightness`], [`load_labels`], [`detail`], [`blend`], [`save_height`],
+//!   [`lab_lightness`], [`load_labels`], [`albedo`], [`primitives`],
+//!   [`inflate`], [`light`], [`detail`], [`blend`], [`save_height`],
 //!   [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
@@ -23,18 +25,23 @@
 //! algorithm as a public function, a unit struct implementing [`Node`], its
 //! tests), then add one line to [`ALL`].
 
+pub mod albedo;
 pub mod blend;
 pub mod check;
 pub mod detail;
 pub mod export_stl;
+pub mod inflate;
 pub mod lab_lightness;
+pub mod light;
 pub mod load_image;
 pub mod load_labels;
 pub mod node;
+pub mod primitives;
 pub mod raster;
 pub mod resample;
 pub mod save_height;
 pub mod scene;
+pub mod segments;
 pub mod testing;
 pub mod value;
 
@@ -50,6 +57,10 @@ pub const ALL: &[&dyn Node] = &[
     &load_image::LoadImage,
     &lab_lightness::LabLightness,
     &load_labels::LoadLabels,
+    &albedo::Albedo,
+    &primitives::Primitives,
+    &inflate::Inflate,
+    &light::Light,
     &detail::Detail,
     &blend::Blend,
     &save_height::SaveHeight,

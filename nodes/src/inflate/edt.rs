@@ -1,0 +1,116 @@
+//! The exact Euclidean distance transform of Felzenszwalb & Huttenlocher
+//! ("Distance transforms of sampled functions", 2012): a 1-D distance along
+//! every column, then along every row the lower envelope of the parabolas
+//! `(x − q)² + g(q)²`. Linear time; squared distances are integers and the
+//! envelope is computed in `f64`, so the result is exact.
+
+use rayon::prelude::*;
+
+use crate::raster::Raster;
+
+/// Columns per task in the column pass.
+const STRIP: usize = 256;
+
+/// Distance from each pixel centre to the nearest `true` pixel centre, in
+/// pixels (0 on `true` pixels). Without any `true` pixel every distance is 0.
+pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
+    let (w, h) = sources.size();
+    if w == 0 || h == 0 || !sources.data().iter().any(|&s| s) {
+        return Raster::filled(w, h, 0.0);
+    }
+    // Column pass: g = vertical distance to the nearest source (u32::MAX: none).
+    let mut g = Raster::filled(w, h, u32::MAX);
+    {
+        let mut strips: Vec<Vec<&mut [u32]>> = (0..w.div_ceil(STRIP)).map(|_| Vec::new()).collect();
+        for row in g.data_mut().chunks_exact_mut(w) {
+            for (s, piece) in row.chunks_mut(STRIP).enumerate() {
+                strips[s].push(piece);
+            }
+        }
+        strips
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(s, mut rows)| {
+                let x0 = s * STRIP;
+                let n = rows[0].len();
+                let mut prev = vec![u32::MAX; n];
+                for (y, row) in rows.iter_mut().enumerate() {
+                    let src = &sources.row(y)[x0..x0 + n];
+                    for x in 0..n {
+                        let v = if src[x] { 0 } else { prev[x].saturating_add(1) };
+                        row[x] = v;
+                        prev[x] = v;
+                    }
+                }
+                prev.fill(u32::MAX);
+                for row in rows.iter_mut().rev() {
+                    for x in 0..n {
+                        let v = row[x].min(prev[x].saturating_add(1));
+                        row[x] = v;
+                        prev[x] = v;
+                    }
+                }
+            });
+    }
+    // Row pass: lower envelope of parabolas.
+    let mut out = Raster::filled(w, h, 0f32);
+    out.par_rows_mut().for_each_init(
+        || (vec![0usize; w], vec![(0i64, 1i64); w + 1]),
+        |(v, z), (y, dst)| envelope(g.row(y), v, z, dst),
+    );
+    out
+}
+
+/// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
+///
+/// Integer arithmetic throughout: the intersection of two parabolas is the
+/// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
+/// ~10¹² for a 20 MP image), so there is no division and no rounding.
+fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
+    let f = |q: usize| {
+        let d = i64::from(g[q]);
+        d * d
+    };
+    let mut k = 0usize;
+    let mut count = 0usize;
+    for (q, &gq) in g.iter().enumerate() {
+        if gq == u32::MAX {
+            continue;
+        }
+        if count == 0 {
+            v[0] = q;
+            count = 1;
+            continue;
+        }
+        let fq = f(q) + (q * q) as i64;
+        loop {
+            let p = v[k];
+            let num = fq - (f(p) + (p * p) as i64);
+            let den = 2 * (q as i64 - p as i64);
+            // z[0] = −∞, so the envelope never pops its first parabola.
+            if k > 0 && num * z[k].1 <= z[k].0 * den {
+                k -= 1;
+                continue;
+            }
+            k += 1;
+            v[k] = q;
+            z[k] = (num, den);
+            count = k + 1;
+            break;
+        }
+    }
+    if count == 0 {
+        dst.fill(f32::MAX);
+        return;
+    }
+    let mut k = 0usize;
+    for (x, d) in dst.iter_mut().enumerate() {
+        let xi = x as i64;
+        while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
+            k += 1;
+        }
+        let p = v[k];
+        let dx = xi - p as i64;
+        *d = ((dx * dx + f(p)) as f64).sqrt() as f32;
+    }
+}
