@@ -42,6 +42,7 @@ pub mod resample;
 pub mod save_height;
 pub mod scene;
 pub mod segments;
+pub mod sfs;
 pub mod testing;
 pub mod value;
 
