@@ -160,6 +160,16 @@ impl HeightSystem {
             .collect()
     }
 
+    /// Weights (1 or 0) of the edges to the right.
+    pub fn edge_right(&self) -> &Split<f32> {
+        &self.mg.fine().er
+    }
+
+    /// Weights (1 or 0) of the edges down.
+    pub fn edge_down(&self) -> &Split<f32> {
+        &self.mg.fine().ed
+    }
+
     /// Grid size.
     pub fn size(&self) -> (usize, usize) {
         (self.w, self.h)

@@ -51,3 +51,97 @@ fn heights_from_exact_normals_of_a_smooth_surface() {
     assert!(rmse < 1e-3 * (hi - lo), "rmse {rmse} range {}", hi - lo);
     assert!(rep.iterations < 20, "{rep:?}");
 }
+
+use super::*;
+use crate::node::CancelToken;
+use crate::value::Labels;
+
+pub(super) struct Case {
+    pub y: Raster<f32>,
+    pub labels: Labels,
+    pub normals: Vec<[f32; 3]>,
+    pub height: Vec<f32>,
+    pub mask: Vec<bool>,
+    pub light: [f32; 3],
+}
+
+pub(super) fn light_deg(theta: f64, phi: f64) -> [f32; 3] {
+    let (t, p) = (theta.to_radians(), phi.to_radians());
+    [(t.sin() * p.cos()) as f32, (t.sin() * p.sin()) as f32, t.cos() as f32]
+}
+
+pub(super) fn sphere_case(size: usize, r: f64, light: [f32; 3]) -> Case {
+    let img = rilievo_synth::sphere(size, r, light.map(f64::from), 0.0);
+    let y = Raster::from_vec(size, size, img.gray.clone()).unwrap();
+    let labels = Labels::from_raster(Raster::from_vec(size, size, img.mask.iter().map(|&m| u32::from(m)).collect()).unwrap());
+    Case { y, labels, normals: img.normals, height: img.height_px, mask: img.mask, light }
+}
+
+pub(super) fn z_rough_of(labels: &Labels) -> Raster<f32> {
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(1.0, crate::node::Limits::default(), &cancel, &|_| {});
+    crate::inflate::z_rough(labels, 0.01, crate::inflate::Method::Fast, &ctx).unwrap()
+}
+
+pub(super) fn angle(a: [f32; 3], b: [f32; 3]) -> f64 {
+    let d = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]);
+    let na = f64::from(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let nb = f64::from(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+    (d / (na * nb)).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+pub(super) fn corr(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma).powi(2);
+        sbb += (y - mb).powi(2);
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+/// Mean angular error over lit and shadow pixels, height correlation.
+pub(super) fn evaluate(case: &Case, n: &Raster<[f32; 3]>, z: &Raster<f32>) -> (f64, f64, f64) {
+    let (mut lit, mut nl, mut sh, mut ns) = (0.0, 0, 0.0, 0);
+    let (mut za, mut zb) = (vec![], vec![]);
+    for i in 0..case.mask.len() {
+        if !case.mask[i] {
+            continue;
+        }
+        let e = angle(n.data()[i], case.normals[i]);
+        if case.y.data()[i] > problem::SHADOW {
+            lit += e;
+            nl += 1;
+        } else {
+            sh += e;
+            ns += 1;
+        }
+        za.push(f64::from(z.data()[i]));
+        zb.push(f64::from(case.height[i]));
+    }
+    (lit / nl.max(1) as f64, sh / ns.max(1) as f64, corr(&za, &zb))
+}
+
+pub(super) fn run(case: &Case, settings: &Settings) -> (Raster<f32>, Raster<[f32; 3]>, Report) {
+    let zr = z_rough_of(&case.labels);
+    let jobs = vec![Job { label: 1, shape: Shape::Convex, marks: vec![] }];
+    sfs(&case.y, &case.labels, case.light, &zr, &jobs, settings, &|_| Ok(())).unwrap()
+}
+
+#[test]
+fn probe_sphere() {
+    for (t, p) in [(0.0, 0.0), (30.0, 30.0), (45.0, 120.0)] {
+        let case = sphere_case(160, 70.0, light_deg(t, p));
+        for mode in [Mode::Coupled, Mode::Paper] {
+            let s = Settings { mode, ..Settings::default() };
+            let t0 = std::time::Instant::now();
+            let (z, n, rep) = run(&case, &s);
+            let (lit, sh, c) = evaluate(&case, &n, &z);
+            let r = &rep.segments[0].1;
+            let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg)).collect();
+            eprintln!("θ {t} {mode:?}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.2} levels {lv:?} {:.2}s", r.energy, t0.elapsed().as_secs_f64());
+        }
+    }
+}

@@ -1,0 +1,434 @@
+//! The default mode, `coupled`: unit normals and heights found together by
+//! block-coordinate descent on one energy,
+//!
+//! `E(N, z) = Σ_D ρ(N·L − Y) + λ Σ_pairs |Nᵢ − Nⱼ|² + μ Σ_E16 ((zⱼ − zᵢ) − qᵢⱼ(N))²`,
+//!
+//! the paper's brightness and smoothness terms (Eq. 11) over *unit* normals
+//! plus the Eq. 16 term itself as the coupling (Horn's "height and gradient"
+//! idea). `ρ(r) = r²`, one-sided in attached shadow. Each normal is
+//! parametrised by its gradient `(p, q)`, `N = (p, q, 1)/√(1 + p² + q²)`, so
+//! it is unit with `n_z > 0` by construction and every term is algebraic
+//! (no trigonometry: the arc's half-angle tangent is
+//! [`super::heights::half_tan`] of the `(sin, cos)` pairs).
+//!
+//! * **N step**: a red-black sweep; each free pixel takes damped Gauss–Newton
+//!   steps on its own `(p, q)` (2 per visit) with backtracking, accepting
+//!   only steps that do not raise its part of `E` — so a sweep never raises
+//!   `E`, and pixels of one colour are independent (parallel, deterministic).
+//! * **z step**: the exact minimiser over `z` is Eq. 16 for the current
+//!   normals, solved by multigrid-preconditioned CG warm-started from the
+//!   previous `z` (CG only lowers the quadratic, so `E` never rises).
+//! * **Outer iteration**: 2 N sweeps then a z step; a level stops when the
+//!   mean change of the normals over D in one outer iteration falls below
+//!   `tolerance_deg`, or after `max_iterations`.
+//!
+//! The driver ([`super::solve_segment`]) runs this coarse to fine.
+
+use rayon::prelude::*;
+
+use super::heights::{HeightSystem, Q_MAX, half_tan};
+use super::problem::PixelSets;
+use super::split::{Split, shift};
+use crate::node::NodeError;
+
+/// Largest |p|, |q| (a slope of 88°).
+pub const P_MAX: f32 = 28.636_25;
+
+/// Weight of the Eq. 16 coupling (dimensionless: a slope error).
+pub const MU: f32 = 0.3;
+
+/// Gauss–Newton steps per pixel visit.
+const GN_STEPS: usize = 2;
+
+/// Halvings tried by the backtracking.
+const HALVINGS: usize = 5;
+
+/// Static per-pixel data of one level, split layout.
+pub struct Field {
+    /// Brightness.
+    pub y: Split<f32>,
+    /// Bit 0 free, bit 1 shadow, bit 2 in D.
+    pub flags: Split<u8>,
+    /// In-image neighbour count.
+    pub degree: Split<f32>,
+}
+
+/// Flag bits.
+pub const FREE: u8 = 1;
+/// Flag bits.
+pub const SHADOWED: u8 = 2;
+/// Flag bits.
+pub const IN_D: u8 = 4;
+
+impl Field {
+    /// From a level's brightness and pixel sets.
+    pub fn new(w: usize, h: usize, y: &[f32], in_d: &[bool], sets: &PixelSets) -> Self {
+        Self {
+            y: Split::from_fn(w, h, 0.0, |x, yy| y[yy * w + x]),
+            flags: Split::from_fn(w, h, 0, |x, yy| {
+                let i = yy * w + x;
+                u8::from(sets.free[i]) * FREE
+                    | u8::from(sets.shadow[i]) * SHADOWED
+                    | u8::from(in_d[i]) * IN_D
+            }),
+            degree: Split::from_fn(w, h, 0.0, |x, yy| f32::from(sets.degree[yy * w + x])),
+        }
+    }
+}
+
+/// The unknowns of one level, split layout: normals, their arcs and heights.
+#[derive(Clone)]
+pub struct State {
+    /// Unit normals (paper frame).
+    pub n: Split<[f32; 3]>,
+    /// `[sin α, cos α, sin β, cos β]` of each normal.
+    pub arc: Split<[f32; 4]>,
+    /// Heights in pixels.
+    pub z: Split<f32>,
+}
+
+/// The normal of gradient `(p, q)`.
+#[inline(always)]
+pub fn normal_of(p: f32, q: f32) -> [f32; 3] {
+    let g = 1.0 / (1.0 + p * p + q * q).sqrt();
+    [p * g, q * g, g]
+}
+
+/// The arcs of gradient `(p, q)`.
+#[inline(always)]
+pub fn arc_of(p: f32, q: f32) -> [f32; 4] {
+    let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
+    [p * u, u, q * v, v]
+}
+
+/// Energy weights.
+#[derive(Clone, Copy, Debug)]
+pub struct Weights {
+    /// Smoothness weight per pixel pair.
+    pub lambda: f32,
+    /// Eq. 16 coupling.
+    pub mu: f32,
+    /// Unit light.
+    pub light: [f32; 3],
+}
+
+/// One edge of a pixel for the N step: the height difference term and the
+/// other end's arc `(s, c)`; `on = 0` when the edge does not exist.
+#[derive(Clone, Copy, Default)]
+struct Edge {
+    on: f32,
+    dz: f32,
+    s: f32,
+    c: f32,
+}
+
+/// Everything one pixel's update needs.
+struct Local {
+    y: f32,
+    shadow: bool,
+    sum: [f32; 3],
+    degree: f32,
+    ex: [Edge; 2],
+    ey: [Edge; 2],
+}
+
+#[inline(always)]
+fn edge_term(t_own: f32, own_c: f32, e: &Edge) -> (f32, f32) {
+    // Residual r = dz + tan(half-angle); derivative wrt the own gradient.
+    let t = half_tan(t_own * own_c, own_c, e.s, e.c);
+    let r = e.dz + t;
+    let d = if t.abs() < Q_MAX { 0.5 * (1.0 + t * t) * own_c * own_c } else { 0.0 };
+    (e.on * r, e.on * d)
+}
+
+/// The pixel's part of `E` at `(p, q)`.
+#[inline(always)]
+fn local_energy(p: f32, q: f32, loc: &Local, wt: &Weights) -> f32 {
+    let n = normal_of(p, q);
+    let l = wt.light;
+    let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
+    let rd = if loc.shadow && nl <= 0.0 { 0.0 } else { nl - loc.y };
+    let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
+    let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
+    let mut ei = 0.0;
+    for e in &loc.ex {
+        let (r, _) = edge_term(p, u, e);
+        ei += r * r;
+    }
+    for e in &loc.ey {
+        let (r, _) = edge_term(q, v, e);
+        ei += r * r;
+    }
+    rd * rd - 2.0 * wt.lambda * ns + wt.mu * ei
+}
+
+/// Damped Gauss–Newton with backtracking on one pixel; returns the new `(p, q)`.
+#[inline(always)]
+fn update_pixel(mut p: f32, mut q: f32, loc: &Local, wt: &Weights) -> (f32, f32) {
+    let l = wt.light;
+    for _ in 0..GN_STEPS {
+        let g2 = 1.0 + p * p + q * q;
+        let g = g2.sqrt();
+        let ig = 1.0 / g;
+        let n = [p * ig, q * ig, ig];
+        let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
+        let active = !(loc.shadow && nl <= 0.0);
+        let rd = if active { nl - loc.y } else { 0.0 };
+        let jp = (l[0] - nl * n[0]) * ig;
+        let jq = (l[1] - nl * n[1]) * ig;
+        let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
+        let sp = (loc.sum[0] - ns * n[0]) * ig;
+        let sq = (loc.sum[1] - ns * n[1]) * ig;
+        let ig2 = ig * ig;
+        let lam = wt.lambda;
+        let a = if active { 1.0 } else { 0.0 };
+        let mut gp = a * rd * jp - lam * sp;
+        let mut gq = a * rd * jq - lam * sq;
+        let mut hpp = a * jp * jp + lam * loc.degree * (1.0 - n[0] * n[0]) * ig2;
+        let hpq = a * jp * jq - lam * loc.degree * n[0] * n[1] * ig2;
+        let mut hqq = a * jq * jq + lam * loc.degree * (1.0 - n[1] * n[1]) * ig2;
+        let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
+        let mut ei = 0.0;
+        for e in &loc.ex {
+            let (r, d) = edge_term(p, u, e);
+            gp += wt.mu * r * d;
+            hpp += wt.mu * d * d;
+            ei += r * r;
+        }
+        for e in &loc.ey {
+            let (r, d) = edge_term(q, v, e);
+            gq += wt.mu * r * d;
+            hqq += wt.mu * d * d;
+            ei += r * r;
+        }
+        let f0 = rd * rd - 2.0 * lam * ns + wt.mu * ei;
+        let eps = 1e-9 + 1e-6 * (hpp + hqq);
+        let (hpp, hqq) = (hpp + eps, hqq + eps);
+        let det = hpp * hqq - hpq * hpq;
+        if !(det > 0.0) {
+            break;
+        }
+        let dp = -(hqq * gp - hpq * gq) / det;
+        let dq = -(-hpq * gp + hpp * gq) / det;
+        let mut t = 1.0;
+        let mut moved = false;
+        for _ in 0..HALVINGS {
+            let np = (p + t * dp).clamp(-P_MAX, P_MAX);
+            let nq = (q + t * dq).clamp(-P_MAX, P_MAX);
+            if local_energy(np, nq, loc, wt) <= f0 {
+                p = np;
+                q = nq;
+                moved = true;
+                break;
+            }
+            t *= 0.5;
+        }
+        if !moved {
+            break;
+        }
+    }
+    (p, q)
+}
+
+/// The Eq. 16 edge flags of a level: right and down, split layout.
+pub struct Edges {
+    /// Edge to the right exists.
+    pub r: Split<bool>,
+    /// Edge down exists.
+    pub d: Split<bool>,
+}
+
+/// One red-black N sweep; returns Σ |ΔN| over the level (radians, chord).
+pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f64 {
+    let (hw, h) = (field.y.hw, field.y.h);
+    if hw == 0 {
+        return 0.0;
+    }
+    let mut change = 0.0;
+    for c in 0..2 {
+        let o = 1 - c;
+        let [n0, n1] = &mut st.n.c;
+        let (nm, no): (&mut Vec<[f32; 3]>, &Vec<[f32; 3]>) = if c == 0 { (n0, n1) } else { (n1, n0) };
+        let [a0, a1] = &mut st.arc.c;
+        let (am, ao): (&mut Vec<[f32; 4]>, &Vec<[f32; 4]>) = if c == 0 { (a0, a1) } else { (a1, a0) };
+        let z = &st.z;
+        let rows: Vec<f64> = nm
+            .par_chunks_mut(hw)
+            .zip(am.par_chunks_mut(hw))
+            .enumerate()
+            .with_min_len(8)
+            .map(|(y, (nrow, arow))| {
+                let t = shift(c, y);
+                let fl = field.flags.row(c, y);
+                let yv = field.y.row(c, y);
+                let dg = field.degree.row(c, y);
+                let zs = z.row(c, y);
+                let zo = z.row(o, y);
+                let nor = &no[y * hw..(y + 1) * hw];
+                let aor = &ao[y * hw..(y + 1) * hw];
+                let er_s = edges.r.row(c, y);
+                let er_o = edges.r.row(o, y);
+                let ed_s = edges.d.row(c, y);
+                let mut ch = 0.0f64;
+                for k in 0..hw {
+                    if fl[k] & FREE == 0 {
+                        continue;
+                    }
+                    let zi = zs[k];
+                    let mut sum = [0f32; 3];
+                    let mut add = |v: [f32; 3]| {
+                        sum[0] += v[0];
+                        sum[1] += v[1];
+                        sum[2] += v[2];
+                    };
+                    let (kl, kr) = ((k + t).checked_sub(1), k + t);
+                    let mut ex = [Edge::default(); 2];
+                    let mut ey = [Edge::default(); 2];
+                    if let Some(kl) = kl {
+                        add(nor[kl]);
+                        if er_o[kl] {
+                            let a = aor[kl];
+                            ex[0] = Edge { on: 1.0, dz: zi - zo[kl], s: a[0], c: a[1] };
+                        }
+                    }
+                    if kr < hw && (2 * k + t + 1) < field.y.w {
+                        add(nor[kr]);
+                        if er_s[k] {
+                            let a = aor[kr];
+                            ex[1] = Edge { on: 1.0, dz: zo[kr] - zi, s: a[0], c: a[1] };
+                        }
+                    }
+                    if y > 0 {
+                        let j = (y - 1) * hw + k;
+                        add(no[j]);
+                        if edges.d.row(o, y - 1)[k] {
+                            let a = ao[j];
+                            ey[0] = Edge { on: 1.0, dz: z.c[o][j] - zi, s: a[2], c: a[3] };
+                        }
+                    }
+                    if y + 1 < h {
+                        let j = (y + 1) * hw + k;
+                        add(no[j]);
+                        if ed_s[k] {
+                            let a = ao[j];
+                            ey[1] = Edge { on: 1.0, dz: zi - z.c[o][j], s: a[2], c: a[3] };
+                        }
+                    }
+                    let loc = Local {
+                        y: yv[k],
+                        shadow: fl[k] & SHADOWED != 0,
+                        sum,
+                        degree: dg[k],
+                        ex,
+                        ey,
+                    };
+                    let a = arow[k];
+                    let (p0, q0) = (a[0] / a[1], a[2] / a[3]);
+                    let (p, q) = update_pixel(p0, q0, &loc, wt);
+                    if p != p0 || q != q0 {
+                        let nn = normal_of(p, q);
+                        let old = nrow[k];
+                        let d = [nn[0] - old[0], nn[1] - old[1], nn[2] - old[2]];
+                        ch += f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+                        nrow[k] = nn;
+                        arow[k] = arc_of(p, q);
+                    }
+                }
+                ch
+            })
+            .collect();
+        change += rows.iter().sum::<f64>();
+    }
+    change
+}
+
+/// The energy terms `(data, smoothness, Eq. 16)` of a state (unweighted sums).
+pub fn energy_terms(field: &Field, sys: &HeightSystem, st: &State, light: [f32; 3]) -> [f64; 3] {
+    let (w, h) = (field.y.w, field.y.h);
+    let rows: Vec<[f64; 2]> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let (mut ed, mut es) = (0f64, 0f64);
+            for x in 0..w {
+                let f = field.flags.get(x, y);
+                let n = st.n.get(x, y);
+                let ind = f & IN_D != 0;
+                if ind {
+                    let nl = n[0] * light[0] + n[1] * light[1] + n[2] * light[2];
+                    let r = if f & SHADOWED != 0 && nl <= 0.0 { 0.0 } else { nl - field.y.get(x, y) };
+                    ed += f64::from(r * r);
+                }
+                let mut pair = |x2: usize, y2: usize| {
+                    if ind || field.flags.get(x2, y2) & IN_D != 0 {
+                        let m = st.n.get(x2, y2);
+                        let d = [n[0] - m[0], n[1] - m[1], n[2] - m[2]];
+                        es += f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                    }
+                };
+                if x + 1 < w {
+                    pair(x + 1, y);
+                }
+                if y + 1 < h {
+                    pair(x, y + 1);
+                }
+            }
+            [ed, es]
+        })
+        .collect();
+    let (ed, es) = rows.iter().fold((0.0, 0.0), |a, r| (a.0 + r[0], a.1 + r[1]));
+    [ed, es, sys.energy(&st.z, &st.arc)]
+}
+
+/// How a level's solve went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LevelReport {
+    /// Outer iterations.
+    pub outer: usize,
+    /// CG iterations of all z steps.
+    pub cg: usize,
+    /// Mean normal change (degrees) in the last outer iteration.
+    pub last_change_deg: f64,
+    /// Final total energy.
+    pub energy: f64,
+    /// Final `(data, smoothness, Eq. 16)` sums.
+    pub terms: [f64; 3],
+}
+
+/// Runs the outer iterations of one level from `st` (whose `z` should already
+/// solve Eq. 16 for its normals).
+#[allow(clippy::too_many_arguments)]
+pub fn solve_level(
+    field: &Field,
+    edges: &Edges,
+    sys: &mut HeightSystem,
+    st: &mut State,
+    wt: &Weights,
+    tol_deg: f64,
+    max_outer: usize,
+    in_d: usize,
+    mut check: impl FnMut(usize) -> Result<(), NodeError>,
+) -> Result<LevelReport, NodeError> {
+    let (w, h) = (field.y.w, field.y.h);
+    let mut b = Split::filled(w, h, 0f32);
+    let mut rep = LevelReport::default();
+    let per = 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
+    for k in 0..max_outer {
+        check(k)?;
+        let mut ch = 0.0;
+        for _ in 0..2 {
+            ch += n_sweep(field, edges, st, wt);
+        }
+        sys.rhs_into(&st.arc, &mut b);
+        let r = sys.solve(&b, &mut st.z, 1e-5, 30, |_| Ok::<(), NodeError>(()))?;
+        rep.cg += r.iterations;
+        rep.outer = k + 1;
+        rep.last_change_deg = ch * per;
+        if rep.last_change_deg < tol_deg {
+            break;
+        }
+    }
+    let terms = energy_terms(field, sys, st, wt.light);
+    rep.terms = terms;
+    rep.energy = terms[0] + f64::from(wt.lambda) * terms[1] + f64::from(wt.mu) * terms[2];
+    Ok(rep)
+}
