@@ -256,7 +256,7 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
             .par_chunks_mut(hw)
             .zip(am.par_chunks_mut(hw))
             .enumerate()
-            .with_min_len(8)
+            .with_min_len(super::split::rows_per_task(hw))
             .map(|(y, (nrow, arow))| {
                 let t = shift(c, y);
                 let fl = field.flags.row(c, y);

@@ -198,7 +198,7 @@ impl HeightSystem {
             b.c[c]
                 .par_chunks_mut(hw)
                 .enumerate()
-                .with_min_len(16)
+                .with_min_len(super::split::rows_per_task(hw))
                 .for_each(|(y, brow)| {
                     let t = shift(c, y);
                     let me = arcs.row(c, y);

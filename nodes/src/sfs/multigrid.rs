@@ -29,7 +29,7 @@
 
 use rayon::prelude::*;
 
-use super::split::{Split, shift};
+use super::split::{Split, rows_per_task, shift};
 
 /// Stop coarsening below this many cells.
 pub const COARSEST_CELLS: usize = 256;
@@ -37,8 +37,6 @@ pub const COARSEST_CELLS: usize = 256;
 /// Factor applied to the coarse edge weights (see the module doc).
 const COARSE_SCALE: f32 = 0.5;
 
-/// Rows per parallel task (fixed so reductions never depend on the thread count).
-const ROWS_PER_TASK: usize = 16;
 
 /// One level of the hierarchy.
 #[derive(Clone, Debug)]
@@ -116,7 +114,7 @@ impl Level {
             diag.c[c]
                 .par_chunks_mut(hw)
                 .enumerate()
-                .with_min_len(ROWS_PER_TASK)
+                .with_min_len(rows_per_task(hw))
                 .for_each(|(y, row)| {
                     let t = shift(c, y);
                     let (ers, eds, ero) = (er.row(c, y), ed.row(c, y), er.row(o, y));
@@ -182,7 +180,7 @@ impl Level {
         let (zm, zo): (&mut Vec<f32>, &Vec<f32>) = if c == 0 { (z0, z1) } else { (z1, z0) };
         zm.par_chunks_mut(hw)
             .enumerate()
-            .with_min_len(ROWS_PER_TASK)
+            .with_min_len(rows_per_task(hw))
             .for_each(|(y, zrow)| {
                 let brow = b.row(c, y);
                 let inv = self.inv_diag.row(c, y);
@@ -209,7 +207,7 @@ impl Level {
             out.c[c]
                 .par_chunks_mut(hw)
                 .enumerate()
-                .with_min_len(ROWS_PER_TASK)
+                .with_min_len(rows_per_task(hw))
                 .for_each(|(y, orow)| {
                     let d = self.diag.row(c, y);
                     let zrow = &zs[y * hw..(y + 1) * hw];
@@ -239,7 +237,7 @@ fn restrict(fine: &Split<f32>, coarse: &mut Split<f32>) {
     c0.par_chunks_mut(hwc)
         .zip(c1.par_chunks_mut(hwc))
         .enumerate()
-        .with_min_len(ROWS_PER_TASK / 2)
+        .with_min_len(rows_per_task(hwc))
         .for_each(|(yc, (r0, r1))| {
             let (y0, y1) = (2 * yc, 2 * yc + 1);
             let (a, b) = (fine.row(0, y0), fine.row(1, y0));
@@ -267,7 +265,7 @@ fn prolong_add(coarse: &Split<f32>, fine: &mut Split<f32>, fine_level: &Level) {
         fine.c[c]
             .par_chunks_mut(hw)
             .enumerate()
-            .with_min_len(ROWS_PER_TASK)
+            .with_min_len(rows_per_task(hw))
             .for_each(|(y, row)| {
                 let yc = y / 2;
                 let _ = hf;

@@ -32,7 +32,7 @@ pub fn sor_sweep(field: &Field, n: &mut Split<[f32; 3]>, lambda: f32, light: [f3
         let rows: Vec<f64> = nm
             .par_chunks_mut(hw)
             .enumerate()
-            .with_min_len(8)
+            .with_min_len(super::split::rows_per_task(hw))
             .map(|(y, row)| {
                 let t = shift(c, y);
                 let fl = field.flags.row(c, y);

@@ -88,6 +88,16 @@ impl<T: Copy> Split<T> {
     }
 }
 
+/// Entries per parallel task: small grids run on one thread, where the cost
+/// of splitting the work would exceed the work.
+pub const TASK_ENTRIES: usize = 1 << 14;
+
+/// Rows of `hw` entries per parallel task (see [`TASK_ENTRIES`]).
+#[inline(always)]
+pub fn rows_per_task(hw: usize) -> usize {
+    (TASK_ENTRIES / hw.max(1)).max(1)
+}
+
 /// The `x` of entry `k` of colour `c` in row `y`: `2k + t`.
 #[inline(always)]
 pub fn x_of(c: usize, y: usize, k: usize) -> usize {

@@ -145,3 +145,20 @@ fn probe_sphere() {
         }
     }
 }
+
+#[test]
+#[ignore]
+fn probe_caps() {
+    for (t, p) in [(0.0, 0.0), (30.0, 30.0), (45.0, 120.0)] {
+        let case = sphere_case(160, 70.0, light_deg(t, p));
+        for cap in [10, 20, 40, 80, 160, 320, 3000] {
+            let s = Settings { max_iterations: cap, ..Settings::default() };
+            let t0 = std::time::Instant::now();
+            let (z, n, rep) = run(&case, &s);
+            let (lit, sh, c) = evaluate(&case, &n, &z);
+            let r = &rep.segments[0].1;
+            let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg)).collect();
+            eprintln!("θ {t} cap {cap}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.3} levels {lv:?} {:.3}s", r.energy, t0.elapsed().as_secs_f64());
+        }
+    }
+}

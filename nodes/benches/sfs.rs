@@ -1,0 +1,281 @@
+//! Benchmarks of shape from shading at 1 MP and 20 MP (the paper's camera,
+//! 5472×3648), to compare with the reference peer run back to back
+//! (`shared/peers/peer_pipeline.py sfs`, 200 projected-Jacobi iterations
+//! from N = (0, 0, 1) on its scene's true shading, λ = 0.5):
+//!
+//! * `race`: our red-black unit-norm solver ([`rilievo_nodes::sfs::unit`]) on
+//!   the same input and the same energy, run until its energy is at most the
+//!   peer's final energy (printed by the peer with `--check`; the values
+//!   measured on this machine are the constants below);
+//! * `sweeps200`: 200 of its sweeps, to compare with the memory-bandwidth
+//!   floor of the bytes a sweep reads and writes (28 B/px: three normal
+//!   planes read, the shading read, three planes written);
+//! * `heights`: heights from normals (Eq. 16) on a 20 MP masked domain;
+//! * `preview`: the `sfs` node's solve (default mode) at 1/4 scale of a
+//!   20 MP painting (1368×912) after a change of λ or of the light.
+//!
+//! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first, and
+//! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rilievo_nodes::sfs::heights::{HeightsOptions, heights_from_normals};
+use rilievo_nodes::sfs::unit::{self, UnitState};
+use rilievo_nodes::sfs::{Job, Settings, Shape, sfs};
+use rilievo_nodes::value::Labels;
+use rilievo_nodes::{CancelToken, EvalCtx, Limits, Raster};
+
+const SIZES: &[(&str, usize, usize)] = &[("1MP", 1024, 1024), ("20MP", 5472, 3648)];
+
+/// The peer's final energies after its 200 iterations, measured on this
+/// machine (`peer_pipeline.py sfs --size WxH --variants cv2_numpy`, JSON
+/// `info.energy_final_cv2_numpy`).
+fn peer_final_energy(name: &str) -> f64 {
+    match name {
+        "1MP" => 444.930_719_866_140_6,
+        _ => 2_938.8,
+    }
+}
+
+/// The peer's light (`LIGHT`, normalised in f64, used in f32) and λ.
+fn light() -> [f32; 3] {
+    let l = [-0.45f64, -0.55, 0.70];
+    let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
+    l.map(|c| (c / n) as f32)
+}
+const LAMBDA: f32 = 0.5;
+
+/// The peer scene's shading (`make_scene(W, H)["shade"]`), computed in
+/// `f32` in the same order of operations.
+pub fn peer_shade(w: usize, h: usize) -> Vec<f32> {
+    let hf = h as f32;
+    let xs: Vec<f32> = (0..w).map(|x| (x as f32 + 0.5) / hf).collect();
+    let ys: Vec<f32> = (0..h).map(|y| (y as f32 + 0.5) / hf).collect();
+    let xc = (0.5 * w as f64 / h as f64) as f32;
+    let l = light();
+    let amb = 0.06f32;
+    let yh = 0.42f32;
+    let mut shade = vec![0f32; w * h];
+    let ndotl_floor = (-l[1]).max(0.0);
+    for (y, &yv) in ys.iter().enumerate() {
+        let d = 0.5f32 / (yv - yh).max(1e-6);
+        let s_floor = amb + (1.0 - amb) * ndotl_floor / (1.0 + 0.04f32 * d);
+        for x in 0..w {
+            shade[y * w + x] = if yv < yh { 1.0 } else { s_floor };
+        }
+    }
+    let paint = |shade: &mut Vec<f32>, x: usize, y: usize, n: [f32; 3]| {
+        let ndl = (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
+        shade[y * w + x] = amb + (1.0 - amb) * ndl;
+    };
+    let (xcyl, rcyl) = (xc + 0.42f32, 0.11f32);
+    for (y, &yv) in ys.iter().enumerate() {
+        for (x, &xv) in xs.iter().enumerate() {
+            let nx = ((xv - xcyl) / rcyl).clamp(-1.0, 1.0);
+            if (xv - xcyl).abs() < rcyl && yv > 0.22 && yv < 0.80 {
+                let nz = (1.0 - nx * nx).max(0.0).sqrt();
+                paint(&mut shade, x, y, [nx, 0.0, nz]);
+            }
+        }
+    }
+    for (sx, sy, r) in [
+        (xc - 0.40, 0.63f32, 0.19f32),
+        (xc - 0.12, 0.74, 0.13),
+        (xc + 0.12, 0.46, 0.085),
+    ] {
+        for (y, &yv) in ys.iter().enumerate() {
+            for (x, &xv) in xs.iter().enumerate() {
+                let dx = (xv - sx) / r;
+                let dy = (yv - sy) / r;
+                let rr = dx * dx + dy * dy;
+                if rr < 1.0 {
+                    paint(&mut shade, x, y, [dx, dy, (1.0 - rr).max(0.0).sqrt()]);
+                }
+            }
+        }
+    }
+    shade
+}
+
+/// The reference's scene layout, in units of the image height (as in `volume.rs`).
+fn peer_labels(w: usize, h: usize) -> Labels {
+    let s = h as f64;
+    let xc = 0.5 * w as f64 / s;
+    Labels::from_raster(Raster::from_fn(w, h, |x, y| {
+        let (u, v) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
+        let mut l = if v < 0.42 {
+            1
+        } else {
+            let d = 0.5 / (v - 0.42).max(1e-6);
+            let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
+            let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
+            if iz >= 15 { 2 } else { (3 + iz * 24 + ix + 12) as u32 }
+        };
+        if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
+            l = 400;
+        }
+        for (i, (sx, sy, r)) in [(-0.40, 0.63, 0.19), (-0.12, 0.74, 0.13), (0.12, 0.46, 0.085)]
+            .iter()
+            .enumerate()
+        {
+            if (u - xc - sx).hypot(v - sy) < *r {
+                l = 401 + i as u32;
+            }
+        }
+        l
+    }))
+}
+
+/// The sizes to run (`SFS_BENCH_ONLY=1MP` keeps one).
+fn sizes() -> Vec<(&'static str, usize, usize)> {
+    let only = std::env::var("SFS_BENCH_ONLY").ok();
+    SIZES
+        .iter()
+        .copied()
+        .filter(|s| only.as_deref().is_none_or(|o| o == s.0))
+        .collect()
+}
+
+fn report() -> bool {
+    std::env::var_os("SFS_BENCH_REPORT").is_some()
+}
+
+fn bench_race(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sfs_race");
+    g.sample_size(10);
+    for (name, w, h) in sizes() {
+        let shade = peer_shade(w, h);
+        let p = unit::problem(w, h, &shade, light(), LAMBDA);
+        let target = peer_final_energy(name);
+        if let Ok(path) = std::env::var("SFS_BENCH_SHADE_DUMP") {
+            // Compare with `make_scene(W, H)["shade"]` written as raw little-endian f32.
+            if let Ok(bytes) = std::fs::read(&path) {
+                if bytes.len() == 4 * w * h {
+                    let (mut maxd, mut count, mut first) = (0f32, 0usize, None);
+                    for (i, c) in bytes.chunks_exact(4).enumerate() {
+                        let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                        let d = (v - shade[i]).abs();
+                        if d > 0.0 {
+                            count += 1;
+                            first.get_or_insert((i % w, i / w, v, shade[i]));
+                        }
+                        maxd = maxd.max(d);
+                    }
+                    eprintln!("shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}");
+                }
+            }
+        }
+        if report() {
+            let e0 = unit::energy(&p, &UnitState::flat(w, h));
+            let t0 = std::time::Instant::now();
+            let (_, sweeps, e) = unit::solve_to(&p, target, 400, 1);
+            eprintln!(
+                "race {name}: E(flat) {e0:.4}, peer target {target:.4}; reached {e:.4} after \
+                 {sweeps} sweeps in {:.3} s (checking every sweep)",
+                t0.elapsed().as_secs_f64()
+            );
+        }
+        // Sweeps needed, found once; the timed run sweeps that many and checks the energy once.
+        let (_, sweeps, _) = unit::solve_to(&p, target, 400, 1);
+        g.bench_function(format!("to_peer_energy/{name}"), |b| {
+            b.iter(|| {
+                let mut st = UnitState::flat(w, h);
+                for _ in 0..sweeps {
+                    unit::sweep(&p, &mut st);
+                }
+                let e = unit::energy(&p, &st);
+                assert!(e <= target);
+                e
+            })
+        });
+        g.bench_function(format!("sweeps200/{name}"), |b| {
+            let mut st = UnitState::flat(w, h);
+            b.iter(|| {
+                for _ in 0..200 {
+                    unit::sweep(&p, &mut st);
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
+/// A smooth surface on an irregular blob covering most of the image.
+fn heights_input(w: usize, h: usize) -> (Raster<[f32; 3]>, Raster<bool>) {
+    let (wf, hf) = (w as f64, h as f64);
+    let mask = Raster::from_fn(w, h, |x, y| {
+        let (u, v) = (x as f64 / wf - 0.5, y as f64 / hf - 0.5);
+        let r = (u * u + v * v).sqrt();
+        r < 0.45 + 0.04 * (5.0 * v.atan2(u)).sin() && ((u - 0.1).powi(2) + v * v).sqrt() > 0.05
+    });
+    let normals = Raster::from_fn(w, h, |x, y| {
+        let (u, v) = (x as f64 / wf - 0.5, y as f64 / hf - 0.5);
+        let a = 0.25 * wf;
+        let zx = a * (-3.0 * (3.0 * u).sin() * (2.0 * v).cos()) / wf;
+        let zy = a * (-2.0 * (3.0 * u).cos() * (2.0 * v).sin()) / hf;
+        let n = (zx * zx + zy * zy + 1.0).sqrt();
+        [(-zx / n) as f32, (zy / n) as f32, (1.0 / n) as f32]
+    });
+    (normals, mask)
+}
+
+fn bench_heights(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sfs_heights");
+    g.sample_size(10);
+    for (name, w, h) in sizes() {
+        let (normals, mask) = heights_input(w, h);
+        let opts = HeightsOptions::default();
+        if report() {
+            let t0 = std::time::Instant::now();
+            let (_, rep) = heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap();
+            eprintln!("heights {name}: {rep:?} in {:.3} s", t0.elapsed().as_secs_f64());
+        }
+        g.bench_function(format!("masked/{name}"), |b| {
+            b.iter(|| heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap())
+        });
+    }
+    g.finish();
+}
+
+fn bench_preview(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sfs_preview");
+    g.sample_size(10);
+    let (w, h) = (5472 / 4, 3648 / 4);
+    let shade = peer_shade(w, h);
+    let y = Raster::from_vec(w, h, shade).unwrap();
+    let labels = peer_labels(w, h);
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(0.25, Limits::default(), &cancel, &|_| {});
+    let zr = rilievo_nodes::inflate::z_rough(&labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
+        .unwrap();
+    let light = light();
+    // The objects (cylinder and spheres): the segments an artist would solve.
+    let jobs: Vec<Job> = [400u32, 401, 402, 403]
+        .iter()
+        .map(|&label| Job { label, shape: Shape::Convex, marks: vec![] })
+        .collect();
+    if report() {
+        for lambda in [2.25, 4.0] {
+            let s = Settings { lambda, ..Settings::default() };
+            let t0 = std::time::Instant::now();
+            let (_, _, rep) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
+            eprintln!("preview λ {lambda}: {:.3} s", t0.elapsed().as_secs_f64());
+            for (l, r) in &rep.segments {
+                let lv: Vec<_> = r.levels.iter().map(|l| (l.size, l.iterations, l.cg)).collect();
+                eprintln!("  segment {l}: r {:.1} E {:.3} {lv:?}", r.radius, r.energy);
+            }
+        }
+    }
+    let mut flip = false;
+    g.bench_function("quarter_of_20MP_lambda_change", |b| {
+        b.iter(|| {
+            flip = !flip;
+            let s = Settings { lambda: if flip { 2.25 } else { 4.0 }, ..Settings::default() };
+            sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_race, bench_heights, bench_preview);
+criterion_main!(benches);
