@@ -17,7 +17,7 @@
 //! - [`segments`]: dense per-segment numbering shared by the per-segment nodes.
 //! - One module per node, in pipeline order: [`load_image`],
 //!   [`lab_lightness`], [`load_labels`], [`albedo`], [`primitives`],
-//!   [`inflate`], [`light`], [`detail`], [`blend`], [`save_height`],
+//!   [`inflate`], [`light`], [`sfs`], [`detail`], [`blend`], [`save_height`],
 //!   [`export_stl`].
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
 //!
@@ -62,6 +62,7 @@ pub const ALL: &[&dyn Node] = &[
     &primitives::Primitives,
     &inflate::Inflate,
     &light::Light,
+    &sfs::Sfs,
     &detail::Detail,
     &blend::Blend,
     &save_height::SaveHeight,
