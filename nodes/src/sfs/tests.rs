@@ -130,24 +130,58 @@ pub(super) fn run(case: &Case, settings: &Settings) -> (Raster<f32>, Raster<[f32
     sfs(&case.y, &case.labels, case.light, &zr, &jobs, settings, &|_| Ok(())).unwrap()
 }
 
-#[test]
-fn probe_sphere() {
-    for (t, p) in [(0.0, 0.0), (30.0, 30.0), (45.0, 120.0)] {
-        let case = sphere_case(160, 70.0, light_deg(t, p));
-        for mode in [Mode::Coupled, Mode::Paper] {
-            let s = Settings { mode, ..Settings::default() };
-            let t0 = std::time::Instant::now();
-            let (z, n, rep) = run(&case, &s);
-            let (lit, sh, c) = evaluate(&case, &n, &z);
-            let r = &rep.segments[0].1;
-            let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg)).collect();
-            eprintln!("θ {t} {mode:?}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.2} levels {lv:?} {:.2}s", r.energy, t0.elapsed().as_secs_f64());
-        }
+/// The five lights of the accuracy test: (θ off the view axis, azimuth φ), degrees.
+const LIGHTS: [(f64, f64); 5] = [(0.0, 0.0), (15.0, 200.0), (30.0, 30.0), (45.0, 120.0), (45.0, 75.0)];
+
+/// One row of the sphere table: lit error, shadow error, height correlation,
+/// fine-level iterations.
+fn sphere_row(size: usize, theta: f64, phi: f64, mode: Mode) -> (f64, f64, f64, usize, bool) {
+    let case = sphere_case(size, size as f64 * 0.44, light_deg(theta, phi));
+    let s = Settings { mode, ..Settings::default() };
+    let (z, n, rep) = run(&case, &s);
+    let (lit, sh, c) = evaluate(&case, &n, &z);
+    let r = &rep.segments[0].1;
+    let fine = r.levels.last().copied().unwrap_or_default();
+    assert!(z.data().iter().all(|v| v.is_finite()) && n.data().iter().flatten().all(|v| v.is_finite()));
+    (lit, sh, c, fine.iterations, fine.iterations < s.max_iterations)
+}
+
+/// The sphere table of both modes; thresholds of the issue on the default.
+fn sphere_table(size: usize) {
+    for (t, p) in LIGHTS {
+        let (lit, sh, c, it, conv) = sphere_row(size, t, p, Mode::Coupled);
+        let (plit, psh, pc, pit, _) = sphere_row(size, t, p, Mode::Paper);
+        eprintln!(
+            "sphere {size}px θ {t:>2} φ {p:>3}: coupled lit {lit:.2}° shadow {sh:.2}° corr {c:.4} \
+             ({it} fine iterations) | paper lit {plit:.2}° shadow {psh:.2}° corr {pc:.4} ({pit} sweeps)"
+        );
+        assert!(conv, "θ {t}: the default mode did not converge");
+        let max_err = if t == 0.0 {
+            1.0
+        } else if t <= 30.0 {
+            6.0
+        } else {
+            10.0
+        };
+        let min_corr = if t <= 30.0 { 0.98 } else { 0.95 };
+        assert!(lit <= max_err, "θ {t} φ {p}: lit error {lit:.2}° > {max_err}°");
+        assert!(c >= min_corr, "θ {t} φ {p}: height correlation {c:.4} < {min_corr}");
     }
 }
 
 #[test]
-#[ignore]
+fn sphere_accuracy_under_five_lights() {
+    sphere_table(96);
+}
+
+#[test]
+#[ignore = "long: the same table at 160 px (about 25 s in debug)"]
+fn sphere_accuracy_160px() {
+    sphere_table(160);
+}
+
+#[test]
+#[ignore = "probe: accuracy against the iteration cap, printed"]
 fn probe_caps() {
     for (t, p) in [(0.0, 0.0), (30.0, 30.0), (45.0, 120.0)] {
         let case = sphere_case(160, 70.0, light_deg(t, p));
@@ -161,4 +195,177 @@ fn probe_caps() {
             eprintln!("θ {t} cap {cap}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.3} levels {lv:?} {:.3}s", r.energy, t0.elapsed().as_secs_f64());
         }
     }
+}
+
+
+// ---- the node, bad input, determinism, cancellation ----
+
+use crate::node::{Inputs, Params};
+use std::collections::BTreeMap;
+
+/// Evaluates the node with its defaults overridden by `over`.
+fn eval_node(
+    y: &Raster<f32>,
+    labels: &Labels,
+    light: [f32; 3],
+    over: &[(&str, ParamValue)],
+    cancel: &CancelToken,
+) -> Result<Outputs, NodeError> {
+    let node = Sfs;
+    let inputs = vec![
+        Some(Value::Gray(Arc::new(y.clone()))),
+        Some(Value::Labels(Arc::new(labels.clone()))),
+        Some(Value::Light(light)),
+        None,
+    ];
+    let values: Vec<ParamValue> = node
+        .params()
+        .iter()
+        .map(|p| over.iter().find(|(n, _)| *n == p.name).map_or_else(|| p.kind.default_value(), |(_, v)| v.clone()))
+        .collect();
+    let files = BTreeMap::new();
+    let ctx = EvalCtx::new(1.0, crate::node::Limits::default(), cancel, &|_| {});
+    node.eval(&Inputs::new(node.inputs(), &inputs), &Params::new(node.params(), &values, &files), &ctx)
+}
+
+fn outputs_are_finite(out: &Outputs) -> (Raster<f32>, Raster<[f32; 3]>) {
+    let (Value::Height(z), Value::Normals(n)) = (&out.values[0], &out.values[1]) else {
+        panic!("outputs are not (height, normals)");
+    };
+    assert!(z.data().iter().all(|v| v.is_finite()), "Z_main has a non-finite value");
+    assert!(n.data().iter().flatten().all(|v| v.is_finite()), "a normal is not finite");
+    ((**z).clone(), (**n).clone())
+}
+
+fn small_sphere() -> Case {
+    sphere_case(48, 20.0, light_deg(20.0, 40.0))
+}
+
+#[test]
+fn a_light_away_from_the_viewer_or_not_finite_is_an_error() {
+    let c = small_sphere();
+    for l in [[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, f32::NAN, 1.0], [f32::INFINITY, 0.0, 1.0]] {
+        let e = eval_node(&c.y, &c.labels, l, &[], &CancelToken::new()).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("light") && msg.contains("lz > 0"), "{msg}");
+    }
+}
+
+#[test]
+fn a_lambda_of_zero_or_less_is_an_error() {
+    let c = small_sphere();
+    for lam in [0.0, -1.0] {
+        let e = eval_node(&c.y, &c.labels, c.light, &[("lambda", ParamValue::Float(lam))], &CancelToken::new())
+            .unwrap_err();
+        assert!(e.to_string().contains("lambda") && e.to_string().contains("> 0"), "{e}");
+    }
+    // The pure function refuses it too (NaN included).
+    let zr = z_rough_of(&c.labels);
+    let jobs = vec![Job { label: 1, shape: Shape::Convex, marks: vec![] }];
+    for lam in [0.0, f64::NAN] {
+        let s = Settings { lambda: lam, ..Settings::default() };
+        assert!(sfs(&c.y, &c.labels, c.light, &zr, &jobs, &s, &|_| Ok(())).is_err());
+    }
+}
+
+#[test]
+fn an_empty_segment_is_skipped_and_a_one_pixel_segment_is_flat() {
+    let c = small_sphere();
+    let zr = z_rough_of(&c.labels);
+    // Label 7 has no pixel: nothing solved, Z_main 0.
+    let jobs = vec![Job { label: 7, shape: Shape::Convex, marks: vec![] }];
+    let (z, _, rep) = sfs(&c.y, &c.labels, c.light, &zr, &jobs, &Settings::default(), &|_| Ok(())).unwrap();
+    assert!(rep.segments.is_empty() && z.data().iter().all(|&v| v == 0.0));
+    // A one-pixel segment beside the sphere, in both modes: finite, height 0.
+    let mut raster = c.labels.raster.clone();
+    *raster.at_mut(2, 2) = 9;
+    let labels = Labels::from_raster(raster);
+    for mode in ["coupled", "paper"] {
+        let out = eval_node(&c.y, &labels, c.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
+            .unwrap();
+        let (z, _) = outputs_are_finite(&out);
+        assert_eq!(*z.at(2, 2), 0.0, "{mode}");
+        assert!(z.data().iter().any(|&v| v > 0.5), "{mode}: the sphere is still solved");
+    }
+}
+
+#[test]
+fn a_segment_cut_by_the_image_border_is_solved_with_a_free_border() {
+    // The sphere's centre on the left edge: the left half is cut away.
+    let full = sphere_case(64, 26.0, light_deg(20.0, 0.0));
+    let (w, h) = (40, 64);
+    let crop = |r: &Raster<f32>| Raster::from_fn(w, h, |x, y| *r.at(x + 24, y));
+    let y = crop(&full.y);
+    let labels = Labels::from_raster(Raster::from_fn(w, h, |x, yy| *full.labels.raster.at(x + 24, yy)));
+    for mode in ["coupled", "paper"] {
+        let out = eval_node(&y, &labels, full.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
+            .unwrap();
+        let (z, n) = outputs_are_finite(&out);
+        let border_px = out.stats.get("border_cut_px").cloned();
+        assert!(matches!(border_px, Some(Stat::Int(k)) if k > 0), "{mode}: {border_px:?}");
+        // Heights are highest next to the cut (the sphere's centre) and fall towards the outline.
+        let mid = h / 2;
+        assert!(*z.at(0, mid) > *z.at(20, mid) && *z.at(20, mid) > 0.0, "{mode}");
+        if mode == "coupled" {
+            // Normals at the cut point to the viewer, as the truth does there.
+            let t = full.normals[mid * 64 + 24 + 1];
+            assert!(angle(*n.at(1, mid), t) < 15.0, "{mode}: {:?} vs {t:?}", n.at(1, mid));
+        }
+    }
+}
+
+#[test]
+fn an_all_white_or_all_black_segment_gives_a_finite_documented_result() {
+    let c = small_sphere();
+    for (v, name) in [(1.0f32, "white"), (0.0, "black")] {
+        let y = c.y.map(|_| v);
+        for mode in ["coupled", "paper"] {
+            let out = eval_node(&y, &c.labels, c.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
+                .unwrap();
+            let (z, n) = outputs_are_finite(&out);
+            // Z_main stays inside its documented range, 0 outside the segment.
+            for i in 0..c.mask.len() {
+                let zv = z.data()[i];
+                assert!((0.0..=1.0).contains(&zv), "{name} {mode}: {zv}");
+                if !c.mask[i] {
+                    assert_eq!(zv, 0.0);
+                }
+            }
+            if v == 1.0 {
+                // All white: every pixel is N = L (Eq. 14), a tilted plane clamped to the outline.
+                let white = out.stats.get("white_px").cloned();
+                assert!(matches!(white, Some(Stat::Int(k)) if k > 0), "{mode}: {white:?}");
+                // The centre pixel (white, not on the outline) keeps N = L.
+                assert!(angle(*n.at(24, 24), c.light) < 0.5, "{mode}: {:?}", n.at(24, 24));
+            }
+        }
+    }
+}
+
+#[test]
+fn the_node_reports_its_stats_and_is_bit_identical_across_thread_counts() {
+    let c = small_sphere();
+    let run_with = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| eval_node(&c.y, &c.labels, c.light, &[], &CancelToken::new()).unwrap())
+    };
+    let (a, b) = (run_with(1), run_with(2));
+    assert!(a.values[0].bit_eq(&b.values[0]) && a.values[1].bit_eq(&b.values[1]));
+    let names: Vec<&str> = a.stats.keys().map(String::as_str).collect();
+    for k in ["iterations", "energy", "height_residual", "cg_iterations", "levels"] {
+        assert!(names.contains(&k), "missing stat {k}: {names:?}");
+    }
+    let it = a.stats.get("iterations").cloned();
+    assert!(matches!(it, Some(Stat::Int(k)) if k > 0), "{it:?}");
+    let e = a.stats.get("energy").cloned();
+    assert!(matches!(e, Some(Stat::Float(x)) if x.is_finite() && x > 0.0), "{e:?}");
+}
+
+#[test]
+fn cancellation_stops_the_solve() {
+    let c = small_sphere();
+    let cancel = CancelToken::new();
+    cancel.cancel();
+    let e = eval_node(&c.y, &c.labels, c.light, &[], &cancel).unwrap_err();
+    assert!(matches!(e, NodeError::Cancelled), "{e:?}");
 }
