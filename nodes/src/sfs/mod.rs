@@ -982,3 +982,5 @@ fn stats(out: Outputs, report: &Report, settings: &Settings) -> Outputs {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_mozart;
