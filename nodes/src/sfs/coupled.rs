@@ -423,7 +423,8 @@ pub fn solve_level(
         rep.cg += r.iterations;
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;
-        if rep.last_change_deg < tol_deg {
+        // A non-finite change cannot happen with finite inputs; stop rather than loop.
+        if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() {
             break;
         }
     }

@@ -68,6 +68,8 @@ pub struct HeightSystem {
     domain: Vec<bool>,
     /// Row-major: the connected component of each pixel with edges (`u32::MAX`: none).
     comp: Vec<u32>,
+    /// The same, split layout.
+    comp_split: Split<u32>,
     /// Per component: sum of anchor weights is taken over these pixels.
     anchor: Vec<bool>,
     components: usize,
@@ -139,6 +141,7 @@ impl HeightSystem {
             h,
             mg: Multigrid::new(Level::new(er, ed)),
             domain: domain.to_vec(),
+            comp_split: Split::from_fn(w, h, u32::MAX, |x, y| comp[y * w + x]),
             comp,
             anchor: anchor.to_vec(),
             components: components as usize,
@@ -264,6 +267,14 @@ impl HeightSystem {
     }
 
     /// Solves for `z` from its current value (see [`Multigrid::solve`]).
+    ///
+    /// The system is singular (a constant per component). In `f32` a
+    /// right-hand side is consistent only up to rounding, and conjugate
+    /// gradients on an inconsistent singular system drift along the null
+    /// space; warm-started solve after solve, the drift feeds on itself
+    /// (the rounding of `A z` grows with `|z|`). So `b` is made consistent
+    /// (its mean removed per component) and `z` is returned with zero mean
+    /// per component; [`HeightSystem::finish`] fixes the constants.
     pub fn solve<E>(
         &mut self,
         b: &Split<f32>,
@@ -272,7 +283,66 @@ impl HeightSystem {
         max_iterations: usize,
         check: impl FnMut(usize) -> Result<(), E>,
     ) -> Result<SolveReport, E> {
-        self.mg.solve(b, z, tol, max_iterations, check)
+        let mut bc = b.clone();
+        self.remove_means(&mut bc);
+        self.remove_means(z);
+        let rep = self.mg.solve(&bc, z, tol, max_iterations, check)?;
+        self.remove_means(z);
+        Ok(rep)
+    }
+
+    /// Subtracts from `v` its mean over each component (fixed row blocks
+    /// summed in `f64`, combined in order: independent of the thread count).
+    fn remove_means(&self, v: &mut Split<f32>) {
+        let nc = self.components;
+        if nc == 0 {
+            return;
+        }
+        const ROWS: usize = 64;
+        let (h, hw) = (v.h, v.hw);
+        let blocks: Vec<(Vec<f64>, Vec<u64>)> = (0..h.div_ceil(ROWS))
+            .into_par_iter()
+            .map(|bk| {
+                let (mut s, mut n) = (vec![0f64; nc], vec![0u64; nc]);
+                for y in bk * ROWS..((bk + 1) * ROWS).min(h) {
+                    for c in 0..2 {
+                        let (vr, cr) = (v.row(c, y), self.comp_split.row(c, y));
+                        for k in 0..hw {
+                            let id = cr[k];
+                            if id != u32::MAX {
+                                s[id as usize] += f64::from(vr[k]);
+                                n[id as usize] += 1;
+                            }
+                        }
+                    }
+                }
+                (s, n)
+            })
+            .collect();
+        let (mut s, mut n) = (vec![0f64; nc], vec![0u64; nc]);
+        for (bs, bn) in &blocks {
+            for i in 0..nc {
+                s[i] += bs[i];
+                n[i] += bn[i];
+            }
+        }
+        let mean: Vec<f32> = s.iter().zip(&n).map(|(s, &n)| if n > 0 { (s / n as f64) as f32 } else { 0.0 }).collect();
+        if mean.iter().all(|m| *m == 0.0) {
+            return;
+        }
+        for c in 0..2 {
+            let comp = &self.comp_split.c[c];
+            v.c[c]
+                .par_chunks_mut(hw.max(1) * ROWS)
+                .zip(comp.par_chunks(hw.max(1) * ROWS))
+                .for_each(|(vv, cc)| {
+                    for (x, &id) in vv.iter_mut().zip(cc) {
+                        if id != u32::MAX {
+                            *x -= mean[id as usize];
+                        }
+                    }
+                });
+        }
     }
 
     /// Row-major heights: pixels without edges get the mean of their

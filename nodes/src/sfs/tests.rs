@@ -369,3 +369,53 @@ fn cancellation_stops_the_solve() {
     let e = eval_node(&c.y, &c.labels, c.light, &[], &cancel).unwrap_err();
     assert!(matches!(e, NodeError::Cancelled), "{e:?}");
 }
+
+#[test]
+#[ignore = "probe: a sphere with ambient light, printed"]
+fn probe_ambient() {
+    let size: usize = std::env::var("PROBE_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(96);
+    let l = [-0.45f32, -0.55, 0.70];
+    let nl = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
+    let mut case = sphere_case(size, size as f64 * 0.44, l.map(|c| c / nl));
+    case.y = case.y.map(|&v| 0.06 + 0.94 * v);
+    for amb in [false, true] {
+        let mut c2 = sphere_case(size, size as f64 * 0.44, l.map(|c| c / nl));
+        if amb {
+            c2.y = case.y.clone();
+        }
+        if std::env::var_os("PROBE_FLIP").is_some() {
+            // Shading rendered under the light mirrored in y: a model mismatch.
+            let f = sphere_case(size, size as f64 * 0.44, [l[0] / nl, -l[1] / nl, l[2] / nl]);
+            c2.y = f.y.map(|&v| if amb { 0.06 + 0.94 * v } else { v });
+        }
+        let t0 = std::time::Instant::now();
+        let (z, n, rep) = run(&c2, &Settings::default());
+        let (lit, sh, c) = evaluate(&c2, &n, &z);
+        let r = &rep.segments[0].1;
+        let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg, l.energy)).collect();
+        eprintln!("ambient {amb}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:?} {lv:?} {:.2}s", r.terms, t0.elapsed().as_secs_f64());
+    }
+}
+
+#[test]
+fn warm_started_height_solves_do_not_drift_on_an_inconsistent_right_hand_side() {
+    // Regression: with f32 rounding the singular Eq. 16 system's right-hand
+    // side is not exactly consistent; solve after warm-started solve, the
+    // null-space drift grew geometrically until z overflowed (seen at the
+    // finest level of a 220 px sphere with a mismatched light).
+    let (w, h) = (60, 50);
+    let mask = irregular_mask(w, h);
+    let dom = mask.data().to_vec();
+    let mut sys = HeightSystem::new(w, h, &dom, &vec![false; w * h], &HeightSystem::outline_anchors(w, h, &dom));
+    let mut z = split::Split::filled(w, h, 0f32);
+    for k in 0..200 {
+        // A varying field plus an inconsistent constant part on the domain.
+        let b = split::Split::from_fn(w, h, 0f32, |x, y| {
+            if dom[y * w + x] { ((x * 7 + y * 3 + k) % 11) as f32 - 5.0 + 0.01 } else { 0.0 }
+        });
+        let rep = sys.solve(&b, &mut z, 1e-5, 30, |_| Ok::<(), NodeError>(())).unwrap();
+        assert!(rep.relative_residual.is_finite());
+        let zmax = z.c.iter().flatten().fold(0f32, |a, v| a.max(v.abs()));
+        assert!(zmax.is_finite() && zmax < 1e4, "solve {k}: max |z| {zmax}");
+    }
+}
