@@ -14,8 +14,10 @@
 //! * `preview`: the `sfs` node's solve (default mode) at 1/4 scale of a
 //!   20 MP painting (1368×912) after a change of λ or of the light.
 //!
-//! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first, and
-//! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size.
+//! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first,
+//! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
+//! (or `heights`, `preview`) to run one group and `SFS_OMEGA` to override
+//! the race's over-relaxation.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -126,6 +128,14 @@ fn peer_labels(w: usize, h: usize) -> Labels {
     }))
 }
 
+/// The over-relaxation of the race (`SFS_OMEGA`, default [`OMEGA`]).
+fn omega() -> f32 {
+    std::env::var("SFS_OMEGA").ok().and_then(|v| v.parse().ok()).unwrap_or(OMEGA)
+}
+
+/// The race's over-relaxation, chosen from the `SFS_BENCH_REPORT` table.
+const OMEGA: f32 = 1.7;
+
 /// The sizes to run (`SFS_BENCH_ONLY=1MP` keeps one).
 fn sizes() -> Vec<(&'static str, usize, usize)> {
     let only = std::env::var("SFS_BENCH_ONLY").ok();
@@ -136,17 +146,38 @@ fn sizes() -> Vec<(&'static str, usize, usize)> {
         .collect()
 }
 
+/// `SFS_BENCH_GROUP=race` (or `heights`, `preview`) runs one group.
+fn group(name: &str) -> bool {
+    std::env::var("SFS_BENCH_GROUP").map_or(true, |g| g == name)
+}
+
 fn report() -> bool {
     std::env::var_os("SFS_BENCH_REPORT").is_some()
 }
 
 fn bench_race(c: &mut Criterion) {
+    if !group("race") {
+        return;
+    }
     let mut g = c.benchmark_group("sfs_race");
     g.sample_size(10);
     for (name, w, h) in sizes() {
         let shade = peer_shade(w, h);
-        let p = unit::problem(w, h, &shade, light(), LAMBDA);
+        let mut p = unit::problem(w, h, &shade, light(), LAMBDA);
         let target = peer_final_energy(name);
+        if report() {
+            for omega in [1.0f32, 1.3, 1.5, 1.7, 1.8, 1.9] {
+                p.omega = omega;
+                let t0 = std::time::Instant::now();
+                let (_, sweeps, e) = unit::solve_to(&p, target, 400, 1);
+                eprintln!(
+                    "race {name} ω {omega}: reached {e:.4} (target {target:.4}) after {sweeps} sweeps \
+                     in {:.3} s (checking every sweep)",
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+        }
+        p.omega = omega();
         if let Ok(path) = std::env::var("SFS_BENCH_SHADE_DUMP") {
             // Compare with `make_scene(W, H)["shade"]` written as raw little-endian f32.
             if let Ok(bytes) = std::fs::read(&path) {
@@ -220,6 +251,9 @@ fn heights_input(w: usize, h: usize) -> (Raster<[f32; 3]>, Raster<bool>) {
 }
 
 fn bench_heights(c: &mut Criterion) {
+    if !group("heights") {
+        return;
+    }
     let mut g = c.benchmark_group("sfs_heights");
     g.sample_size(10);
     for (name, w, h) in sizes() {
@@ -238,6 +272,9 @@ fn bench_heights(c: &mut Criterion) {
 }
 
 fn bench_preview(c: &mut Criterion) {
+    if !group("preview") {
+        return;
+    }
     let mut g = c.benchmark_group("sfs_preview");
     g.sample_size(10);
     let (w, h) = (5472 / 4, 3648 / 4);
@@ -248,7 +285,10 @@ fn bench_preview(c: &mut Criterion) {
     let ctx = EvalCtx::new(0.25, Limits::default(), &cancel, &|_| {});
     let zr = rilievo_nodes::inflate::z_rough(&labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
         .unwrap();
-    let light = light();
+    // The peer shades with image-frame normals (y down); the node's light is
+    // in the paper frame (y up).
+    let l = light();
+    let light = [l[0], -l[1], l[2]];
     // The objects (cylinder and spheres): the segments an artist would solve.
     let jobs: Vec<Job> = [400u32, 401, 402, 403]
         .iter()
