@@ -35,7 +35,7 @@ const SIZES: &[(&str, usize, usize)] = &[("1MP", 1024, 1024), ("20MP", 5472, 364
 fn peer_final_energy(name: &str) -> f64 {
     match name {
         "1MP" => 444.930_719_866_140_6,
-        _ => 2_938.8,
+        _ => 2_938.789_418_222_342_6,
     }
 }
 
