@@ -22,7 +22,7 @@
 //!   [`snap_outline`] (with the livewire core the editor uses),
 //!   [`segment_ops`], [`albedo`], [`vanishing_point`], [`classify_planes`],
 //!   [`plane_tree`], [`plane_gradients`], [`primitives`], [`inflate`],
-//!   [`light`], [`detail`], [`blend`], [`relief`], [`mesh`] (with its
+//!   [`light`], [`sfs`], [`detail`], [`blend`], [`relief`], [`mesh`] (with its
 //!   independent validator, [`mesh::validate()`]), [`export_stl`],
 //!   [`export_height`], [`render_preview`].
 //! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
@@ -65,6 +65,7 @@ pub mod segment_ops;
 pub mod segments;
 pub mod snap_outline;
 pub mod svg_labels;
+pub mod sfs;
 pub mod testing;
 pub mod value;
 pub mod vanishing_point;
@@ -93,6 +94,7 @@ pub const ALL: &[&dyn Node] = &[
     &primitives::Primitives,
     &inflate::Inflate,
     &light::Light,
+    &sfs::Sfs,
     &detail::Detail,
     &blend::Blend,
     &relief::ReliefNode,
