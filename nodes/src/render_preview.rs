@@ -55,26 +55,21 @@ pub fn shade(h: &Raster<f32>, pitch: f64, light: &RakingLight) -> Raster<f32> {
         None
     };
     let amb = light.ambient.clamp(0.0, 1.0);
-    let z = |x: usize, y: usize| f64::from(*h.at(x, y));
     let mut out = Raster::filled(w, ht, 0f32);
+    let (ix, iy) = (1.0 / pitch, 1.0 / pitch);
     out.par_rows_mut().for_each(|(y, row)| {
         let (y0, y1) = (y.saturating_sub(1), (y + 1).min(ht - 1));
+        let (above, here, below) = (h.row(y0), h.row(y), h.row(y1));
+        let sy = if y1 > y0 { iy / (y1 - y0) as f64 } else { 0.0 };
+        let mask = lit.as_ref().map(|m| m.row(y));
         for (x, o) in row.iter_mut().enumerate() {
             let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let gx = if x1 > x0 {
-                (z(x1, y) - z(x0, y)) / ((x1 - x0) as f64 * pitch)
-            } else {
-                0.0
-            };
-            let gy = if y1 > y0 {
-                (z(x, y1) - z(x, y0)) / ((y1 - y0) as f64 * pitch)
-            } else {
-                0.0
-            };
-            let n = [-gx, -gy, 1.0];
-            let len = (n[0] * n[0] + n[1] * n[1] + 1.0).sqrt();
-            let mut d = ((n[0] * l[0] + n[1] * l[1] + n[2] * l[2]) / len).max(0.0);
-            if lit.as_ref().is_some_and(|m| !m.at(x, y)) {
+            let sx = if x1 > x0 { ix / (x1 - x0) as f64 } else { 0.0 };
+            let gx = (f64::from(here[x1]) - f64::from(here[x0])) * sx;
+            let gy = (f64::from(below[x]) - f64::from(above[x])) * sy;
+            let len = (gx * gx + gy * gy + 1.0).sqrt();
+            let mut d = ((-gx * l[0] - gy * l[1] + l[2]) / len).max(0.0);
+            if mask.is_some_and(|m| !m[x]) {
                 d = 0.0;
             }
             *o = (amb + (1.0 - amb) * d) as f32;
@@ -144,7 +139,7 @@ fn shadow_mask(h: &Raster<f32>, pitch: f64, dir: [f64; 2], slope: f64) -> Raster
 }
 
 /// sRGB encoding of a linear value in [0, 1], to 8 bits.
-fn srgb8(v: f32) -> u8 {
+fn srgb8_exact(v: f32) -> u8 {
     let v = v.clamp(0.0, 1.0);
     let e = if v <= 0.003_130_8 {
         12.92 * v
@@ -152,6 +147,30 @@ fn srgb8(v: f32) -> u8 {
         1.055 * v.powf(1.0 / 2.4) - 0.055
     };
     (e * 255.0).round() as u8
+}
+
+/// The same as [`srgb8_exact`] without a `powf` per pixel: the code is the
+/// number of the 255 thresholds (the smallest linear value of each code
+/// from 1 to 255, found by bisection on the exact encoding) at or below `v`.
+fn srgb8(v: f32) -> u8 {
+    static THRESHOLDS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    let t = THRESHOLDS.get_or_init(|| {
+        std::array::from_fn(|k| {
+            let code = k as u8 + 1;
+            let (mut lo, mut hi) = (0f32, 1f32);
+            while f32::from_bits(lo.to_bits() + 1) < hi {
+                let mid = f32::from_bits((lo.to_bits() + hi.to_bits()) / 2);
+                if srgb8_exact(mid) >= code {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            hi
+        })
+    });
+    let v = if v.is_nan() { 0.0 } else { v };
+    t.partition_point(|&th| th <= v) as u8
 }
 
 /// Albedo of the clay colour (linear RGB).
@@ -405,6 +424,18 @@ mod tests {
         let v = Raster::from_fn(3, 40, |_, y| if y == 10 { 10.0 } else { 0.0 });
         let s = shade(&v, 1.0, &light(90.0, 45.0, true));
         assert!(*s.at(1, 5) > 0.2 && *s.at(1, 15) < 0.2 && *s.at(1, 22) > 0.2);
+    }
+
+    #[test]
+    fn srgb_thresholds_give_the_exact_encoding() {
+        let mut v = 0f32;
+        while v <= 1.0 {
+            assert_eq!(srgb8(v), srgb8_exact(v), "{v}");
+            v += 1.0 / 65536.0;
+        }
+        for v in [-1.0, 0.0, 1.0, 2.0, f32::INFINITY] {
+            assert_eq!(srgb8(v), srgb8_exact(v), "{v}");
+        }
     }
 
     #[test]
