@@ -284,17 +284,18 @@ impl HeightSystem {
         check: impl FnMut(usize) -> Result<(), E>,
     ) -> Result<SolveReport, E> {
         let mut bc = b.clone();
-        self.remove_means(&mut bc);
-        self.remove_means(z);
-        let rep = self.mg.solve(&bc, z, tol, max_iterations, check)?;
-        self.remove_means(z);
+        let (comp, nc) = (&self.comp_split, self.components);
+        Self::remove_means(comp, nc, &mut bc);
+        Self::remove_means(comp, nc, z);
+        let rep = self.mg.solve_projected(&bc, z, tol, max_iterations, check, |v| Self::remove_means(comp, nc, v))?;
+        Self::remove_means(comp, nc, z);
         Ok(rep)
     }
 
-    /// Subtracts from `v` its mean over each component (fixed row blocks
-    /// summed in `f64`, combined in order: independent of the thread count).
-    fn remove_means(&self, v: &mut Split<f32>) {
-        let nc = self.components;
+    /// Subtracts from `v` its mean over each component of `comp_split`
+    /// (fixed row blocks summed in `f64`, combined in order: independent of
+    /// the thread count).
+    fn remove_means(comp_split: &Split<u32>, nc: usize, v: &mut Split<f32>) {
         if nc == 0 {
             return;
         }
@@ -306,7 +307,7 @@ impl HeightSystem {
                 let (mut s, mut n) = (vec![0f64; nc], vec![0u64; nc]);
                 for y in bk * ROWS..((bk + 1) * ROWS).min(h) {
                     for c in 0..2 {
-                        let (vr, cr) = (v.row(c, y), self.comp_split.row(c, y));
+                        let (vr, cr) = (v.row(c, y), comp_split.row(c, y));
                         for k in 0..hw {
                             let id = cr[k];
                             if id != u32::MAX {
@@ -331,7 +332,7 @@ impl HeightSystem {
             return;
         }
         for c in 0..2 {
-            let comp = &self.comp_split.c[c];
+            let comp = &comp_split.c[c];
             v.c[c]
                 .par_chunks_mut(hw.max(1) * ROWS)
                 .zip(comp.par_chunks(hw.max(1) * ROWS))

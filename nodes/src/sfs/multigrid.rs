@@ -423,7 +423,24 @@ impl Multigrid {
         z: &mut Split<f32>,
         tol: f64,
         max_iterations: usize,
+        check: impl FnMut(usize) -> Result<(), E>,
+    ) -> Result<SolveReport, E> {
+        self.solve_projected(b, z, tol, max_iterations, check, |_| {})
+    }
+
+    /// [`Multigrid::solve`] with `project` applied to every preconditioned
+    /// residual and residual: for a singular system, the projection onto the
+    /// complement of the null space keeps the iteration in the space where
+    /// `A` is definite (in `f32` the V-cycle's output drifts along the null
+    /// space, and on large grids that drift swamps `p·Ap`).
+    pub fn solve_projected<E>(
+        &mut self,
+        b: &Split<f32>,
+        z: &mut Split<f32>,
+        tol: f64,
+        max_iterations: usize,
         mut check: impl FnMut(usize) -> Result<(), E>,
+        project: impl Fn(&mut Split<f32>),
     ) -> Result<SolveReport, E> {
         let (w, h) = self.levels[0].size();
         let bnorm = dot(b, b).sqrt();
@@ -432,6 +449,7 @@ impl Multigrid {
         }
         let mut r = Split::filled(w, h, 0f32);
         self.levels[0].residual(z, b, &mut r);
+        project(&mut r);
         let mut s = Split::filled(w, h, 0f32);
         let mut rnorm = dot(&r, &r).sqrt();
         if rnorm <= tol * bnorm {
@@ -441,6 +459,7 @@ impl Multigrid {
             });
         }
         self.precondition(&r, &mut s);
+        project(&mut s);
         let mut p = s.clone();
         let mut ap = Split::filled(w, h, 0f32);
         let mut rs = dot(&r, &s);
@@ -460,7 +479,9 @@ impl Multigrid {
             if rnorm <= tol * bnorm {
                 break;
             }
+            project(&mut r);
             self.precondition(&r, &mut s);
+            project(&mut s);
             let rs_new = dot(&r, &s);
             let beta = (rs_new / rs) as f32;
             rs = rs_new;
