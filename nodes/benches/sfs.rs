@@ -267,6 +267,29 @@ fn bench_heights(c: &mut Criterion) {
             let t0 = std::time::Instant::now();
             let (_, rep) = heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap();
             eprintln!("heights {name}: {rep:?} in {:.3} s", t0.elapsed().as_secs_f64());
+            // Where the time goes.
+            use rilievo_nodes::sfs::heights::{HeightSystem, arcs_of_normal};
+            use rilievo_nodes::sfs::split::Split;
+            let t = std::time::Instant::now();
+            let d = mask.data();
+            let anchors = HeightSystem::outline_anchors(w, h, d);
+            let none = vec![false; w * h];
+            let t_anchor = t.elapsed().as_secs_f64();
+            let mut sys = HeightSystem::new(w, h, d, &none, &anchors);
+            let t_new = t.elapsed().as_secs_f64();
+            let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| arcs_of_normal(*normals.at(x, y)));
+            let mut b = Split::filled(w, h, 0f32);
+            sys.rhs_into(&arcs, &mut b);
+            let t_rhs = t.elapsed().as_secs_f64();
+            let mut z = Split::filled(w, h, 0f32);
+            let r = sys.solve(&b, &mut z, 1e-5, 200, |_| Ok::<(), ()>(())).unwrap();
+            let t_solve = t.elapsed().as_secs_f64();
+            let _ = sys.finish(&z);
+            let t_fin = t.elapsed().as_secs_f64();
+            eprintln!(
+                "  anchors {t_anchor:.3} s, system {:.3} s, arcs+rhs {:.3} s, solve {:.3} s ({} it), finish {:.3} s",
+                t_new - t_anchor, t_rhs - t_new, t_solve - t_rhs, r.iterations, t_fin - t_solve
+            );
         }
         g.bench_function(format!("masked/{name}"), |b| {
             b.iter(|| heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap())
