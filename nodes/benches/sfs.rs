@@ -322,6 +322,23 @@ fn bench_preview(c: &mut Criterion) {
         .map(|&label| Job { label, shape: Shape::Convex, marks: vec![] })
         .collect();
     if report() {
+        // Budgets: time and mean angle to the converged normals over the objects.
+        let (_, n_ref, _) = sfs(&y, &labels, light, &zr, &jobs, &Settings::default(), &|_| Ok(())).unwrap();
+        for (tol, cap) in [(0.01, 3000), (0.05, 3000), (1e-3, 30), (1e-3, 10)] {
+            let s = Settings { tolerance_deg: tol, max_iterations: cap, ..Settings::default() };
+            let t0 = std::time::Instant::now();
+            let (_, n, _) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            let (mut sum, mut k) = (0f64, 0usize);
+            for (i, (&a, &b)) in n.data().iter().zip(n_ref.data()).enumerate() {
+                if jobs.iter().any(|j| j.label == labels.raster.data()[i]) {
+                    let d = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0);
+                    sum += d.acos().to_degrees();
+                    k += 1;
+                }
+            }
+            eprintln!("preview budget tol {tol}° cap {cap}: {dt:.3} s, mean angle to converged {:.2}°", sum / k.max(1) as f64);
+        }
         for lambda in [2.25, 4.0] {
             let s = Settings { lambda, ..Settings::default() };
             let t0 = std::time::Instant::now();
