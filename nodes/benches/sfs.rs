@@ -111,14 +111,22 @@ fn peer_labels(w: usize, h: usize) -> Labels {
             let d = 0.5 / (v - 0.42).max(1e-6);
             let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
             let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
-            if iz >= 15 { 2 } else { (3 + iz * 24 + ix + 12) as u32 }
+            if iz >= 15 {
+                2
+            } else {
+                (3 + iz * 24 + ix + 12) as u32
+            }
         };
         if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
             l = 400;
         }
-        for (i, (sx, sy, r)) in [(-0.40, 0.63, 0.19), (-0.12, 0.74, 0.13), (0.12, 0.46, 0.085)]
-            .iter()
-            .enumerate()
+        for (i, (sx, sy, r)) in [
+            (-0.40, 0.63, 0.19),
+            (-0.12, 0.74, 0.13),
+            (0.12, 0.46, 0.085),
+        ]
+        .iter()
+        .enumerate()
         {
             if (u - xc - sx).hypot(v - sy) < *r {
                 l = 401 + i as u32;
@@ -130,7 +138,10 @@ fn peer_labels(w: usize, h: usize) -> Labels {
 
 /// The over-relaxation of the race (`SFS_OMEGA`, default [`OMEGA`]).
 fn omega() -> f32 {
-    std::env::var("SFS_OMEGA").ok().and_then(|v| v.parse().ok()).unwrap_or(OMEGA)
+    std::env::var("SFS_OMEGA")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(OMEGA)
 }
 
 /// The race's over-relaxation, chosen from the `SFS_BENCH_REPORT` table.
@@ -192,7 +203,9 @@ fn bench_race(c: &mut Criterion) {
                         }
                         maxd = maxd.max(d);
                     }
-                    eprintln!("shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}");
+                    eprintln!(
+                        "shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}"
+                    );
                 }
             }
         }
@@ -266,7 +279,10 @@ fn bench_heights(c: &mut Criterion) {
         if report() {
             let t0 = std::time::Instant::now();
             let (_, rep) = heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap();
-            eprintln!("heights {name}: {rep:?} in {:.3} s", t0.elapsed().as_secs_f64());
+            eprintln!(
+                "heights {name}: {rep:?} in {:.3} s",
+                t0.elapsed().as_secs_f64()
+            );
             // Where the time goes.
             use rilievo_nodes::sfs::heights::{HeightSystem, arcs_of_normal};
             use rilievo_nodes::sfs::split::Split;
@@ -277,18 +293,26 @@ fn bench_heights(c: &mut Criterion) {
             let t_anchor = t.elapsed().as_secs_f64();
             let mut sys = HeightSystem::new(w, h, d, &none, &anchors);
             let t_new = t.elapsed().as_secs_f64();
-            let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| arcs_of_normal(*normals.at(x, y)));
+            let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {
+                arcs_of_normal(*normals.at(x, y))
+            });
             let mut b = Split::filled(w, h, 0f32);
             sys.rhs_into(&arcs, &mut b);
             let t_rhs = t.elapsed().as_secs_f64();
             let mut z = Split::filled(w, h, 0f32);
-            let r = sys.solve(&b, &mut z, 1e-5, 200, |_| Ok::<(), ()>(())).unwrap();
+            let r = sys
+                .solve(&b, &mut z, 1e-5, 200, |_| Ok::<(), ()>(()))
+                .unwrap();
             let t_solve = t.elapsed().as_secs_f64();
             let _ = sys.finish(&z);
             let t_fin = t.elapsed().as_secs_f64();
             eprintln!(
                 "  anchors {t_anchor:.3} s, system {:.3} s, arcs+rhs {:.3} s, solve {:.3} s ({} it), finish {:.3} s",
-                t_new - t_anchor, t_rhs - t_new, t_solve - t_rhs, r.iterations, t_fin - t_solve
+                t_new - t_anchor,
+                t_rhs - t_new,
+                t_solve - t_rhs,
+                r.iterations,
+                t_fin - t_solve
             );
         }
         g.bench_function(format!("masked/{name}"), |b| {
@@ -310,8 +334,9 @@ fn bench_preview(c: &mut Criterion) {
     let labels = peer_labels(w, h);
     let cancel = CancelToken::new();
     let ctx = EvalCtx::new(0.25, Limits::default(), &cancel, &|_| {});
-    let zr = rilievo_nodes::inflate::z_rough(&labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
-        .unwrap();
+    let zr =
+        rilievo_nodes::inflate::z_rough(&labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
+            .unwrap();
     // The peer shades with image-frame normals (y down); the node's light is
     // in the paper frame (y up).
     let l = light();
@@ -319,13 +344,30 @@ fn bench_preview(c: &mut Criterion) {
     // The objects (cylinder and spheres): the segments an artist would solve.
     let jobs: Vec<Job> = [400u32, 401, 402, 403]
         .iter()
-        .map(|&label| Job { label, shape: Shape::Convex, marks: vec![] })
+        .map(|&label| Job {
+            label,
+            shape: Shape::Convex,
+            marks: vec![],
+        })
         .collect();
     if report() {
         // Budgets: time and mean angle to the converged normals over the objects.
-        let (_, n_ref, _) = sfs(&y, &labels, light, &zr, &jobs, &Settings::default(), &|_| Ok(())).unwrap();
+        let (_, n_ref, _) = sfs(
+            &y,
+            &labels,
+            light,
+            &zr,
+            &jobs,
+            &Settings::default(),
+            &|_| Ok(()),
+        )
+        .unwrap();
         for (tol, cap) in [(0.01, 3000), (0.05, 3000), (1e-3, 30), (1e-3, 10)] {
-            let s = Settings { tolerance_deg: tol, max_iterations: cap, ..Settings::default() };
+            let s = Settings {
+                tolerance_deg: tol,
+                max_iterations: cap,
+                ..Settings::default()
+            };
             let t0 = std::time::Instant::now();
             let (_, n, _) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
             let dt = t0.elapsed().as_secs_f64();
@@ -337,15 +379,25 @@ fn bench_preview(c: &mut Criterion) {
                     k += 1;
                 }
             }
-            eprintln!("preview budget tol {tol}° cap {cap}: {dt:.3} s, mean angle to converged {:.2}°", sum / k.max(1) as f64);
+            eprintln!(
+                "preview budget tol {tol}° cap {cap}: {dt:.3} s, mean angle to converged {:.2}°",
+                sum / k.max(1) as f64
+            );
         }
         for lambda in [2.25, 4.0] {
-            let s = Settings { lambda, ..Settings::default() };
+            let s = Settings {
+                lambda,
+                ..Settings::default()
+            };
             let t0 = std::time::Instant::now();
             let (_, _, rep) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
             eprintln!("preview λ {lambda}: {:.3} s", t0.elapsed().as_secs_f64());
             for (l, r) in &rep.segments {
-                let lv: Vec<_> = r.levels.iter().map(|l| (l.size, l.iterations, l.cg)).collect();
+                let lv: Vec<_> = r
+                    .levels
+                    .iter()
+                    .map(|l| (l.size, l.iterations, l.cg))
+                    .collect();
                 eprintln!("  segment {l}: r {:.1} E {:.3} {lv:?}", r.radius, r.energy);
             }
         }
@@ -354,7 +406,10 @@ fn bench_preview(c: &mut Criterion) {
     g.bench_function("quarter_of_20MP_lambda_change", |b| {
         b.iter(|| {
             flip = !flip;
-            let s = Settings { lambda: if flip { 2.25 } else { 4.0 }, ..Settings::default() };
+            let s = Settings {
+                lambda: if flip { 2.25 } else { 4.0 },
+                ..Settings::default()
+            };
             sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
         })
     });

@@ -137,7 +137,11 @@ fn edge_term(t_own: f32, own_c: f32, e: &Edge) -> (f32, f32) {
     // Residual r = dz + tan(half-angle); derivative wrt the own gradient.
     let t = half_tan(t_own * own_c, own_c, e.s, e.c);
     let r = e.dz + t;
-    let d = if t.abs() < Q_MAX { 0.5 * (1.0 + t * t) * own_c * own_c } else { 0.0 };
+    let d = if t.abs() < Q_MAX {
+        0.5 * (1.0 + t * t) * own_c * own_c
+    } else {
+        0.0
+    };
     (e.on * r, e.on * d)
 }
 
@@ -147,7 +151,11 @@ fn local_energy(p: f32, q: f32, loc: &Local, wt: &Weights) -> f32 {
     let n = normal_of(p, q);
     let l = wt.light;
     let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
-    let rd = if loc.shadow && nl <= 0.0 { 0.0 } else { nl - loc.y };
+    let rd = if loc.shadow && nl <= 0.0 {
+        0.0
+    } else {
+        nl - loc.y
+    };
     let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
     let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
     let mut ei = 0.0;
@@ -248,9 +256,11 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
     for c in 0..2 {
         let o = 1 - c;
         let [n0, n1] = &mut st.n.c;
-        let (nm, no): (&mut Vec<[f32; 3]>, &Vec<[f32; 3]>) = if c == 0 { (n0, n1) } else { (n1, n0) };
+        let (nm, no): (&mut Vec<[f32; 3]>, &Vec<[f32; 3]>) =
+            if c == 0 { (n0, n1) } else { (n1, n0) };
         let [a0, a1] = &mut st.arc.c;
-        let (am, ao): (&mut Vec<[f32; 4]>, &Vec<[f32; 4]>) = if c == 0 { (a0, a1) } else { (a1, a0) };
+        let (am, ao): (&mut Vec<[f32; 4]>, &Vec<[f32; 4]>) =
+            if c == 0 { (a0, a1) } else { (a1, a0) };
         let z = &st.z;
         let rows: Vec<f64> = nm
             .par_chunks_mut(hw)
@@ -288,14 +298,24 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                         add(nor[kl]);
                         if er_o[kl] {
                             let a = aor[kl];
-                            ex[0] = Edge { on: 1.0, dz: zi - zo[kl], s: a[0], c: a[1] };
+                            ex[0] = Edge {
+                                on: 1.0,
+                                dz: zi - zo[kl],
+                                s: a[0],
+                                c: a[1],
+                            };
                         }
                     }
                     if kr < hw && (2 * k + t + 1) < field.y.w {
                         add(nor[kr]);
                         if er_s[k] {
                             let a = aor[kr];
-                            ex[1] = Edge { on: 1.0, dz: zo[kr] - zi, s: a[0], c: a[1] };
+                            ex[1] = Edge {
+                                on: 1.0,
+                                dz: zo[kr] - zi,
+                                s: a[0],
+                                c: a[1],
+                            };
                         }
                     }
                     if y > 0 {
@@ -303,7 +323,12 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                         add(no[j]);
                         if edges.d.row(o, y - 1)[k] {
                             let a = ao[j];
-                            ey[0] = Edge { on: 1.0, dz: z.c[o][j] - zi, s: a[2], c: a[3] };
+                            ey[0] = Edge {
+                                on: 1.0,
+                                dz: z.c[o][j] - zi,
+                                s: a[2],
+                                c: a[3],
+                            };
                         }
                     }
                     if y + 1 < h {
@@ -311,7 +336,12 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                         add(no[j]);
                         if ed_s[k] {
                             let a = ao[j];
-                            ey[1] = Edge { on: 1.0, dz: zi - z.c[o][j], s: a[2], c: a[3] };
+                            ey[1] = Edge {
+                                on: 1.0,
+                                dz: zi - z.c[o][j],
+                                s: a[2],
+                                c: a[3],
+                            };
                         }
                     }
                     let loc = Local {
@@ -355,7 +385,11 @@ pub fn energy_terms(field: &Field, sys: &HeightSystem, st: &State, light: [f32; 
                 let ind = f & IN_D != 0;
                 if ind {
                     let nl = n[0] * light[0] + n[1] * light[1] + n[2] * light[2];
-                    let r = if f & SHADOWED != 0 && nl <= 0.0 { 0.0 } else { nl - field.y.get(x, y) };
+                    let r = if f & SHADOWED != 0 && nl <= 0.0 {
+                        0.0
+                    } else {
+                        nl - field.y.get(x, y)
+                    };
                     ed += f64::from(r * r);
                 }
                 let mut pair = |x2: usize, y2: usize| {
@@ -375,7 +409,9 @@ pub fn energy_terms(field: &Field, sys: &HeightSystem, st: &State, light: [f32; 
             [ed, es]
         })
         .collect();
-    let (ed, es) = rows.iter().fold((0.0, 0.0), |a, r| (a.0 + r[0], a.1 + r[1]));
+    let (ed, es) = rows
+        .iter()
+        .fold((0.0, 0.0), |a, r| (a.0 + r[0], a.1 + r[1]));
     [ed, es, sys.energy(&st.z, &st.arc)]
 }
 

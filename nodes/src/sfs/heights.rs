@@ -41,8 +41,16 @@ pub const Q_MAX: f32 = 10.0;
 pub fn arcs_of_normal(n: [f32; 3]) -> [f32; 4] {
     let nz = n[2].max(0.0);
     let (rx, ry) = (n[0].hypot(nz), n[1].hypot(nz));
-    let (sx, cx) = if rx > 0.0 { (n[0] / rx, nz / rx) } else { (0.0, 1.0) };
-    let (sy, cy) = if ry > 0.0 { (n[1] / ry, nz / ry) } else { (0.0, 1.0) };
+    let (sx, cx) = if rx > 0.0 {
+        (n[0] / rx, nz / rx)
+    } else {
+        (0.0, 1.0)
+    };
+    let (sy, cy) = if ry > 0.0 {
+        (n[1] / ry, nz / ry)
+    } else {
+        (0.0, 1.0)
+    };
     [sx, cx, sy, cy]
 }
 
@@ -287,7 +295,11 @@ impl HeightSystem {
         let (comp, nc) = (&self.comp_split, self.components);
         Self::remove_means(comp, nc, &mut bc);
         Self::remove_means(comp, nc, z);
-        let rep = self.mg.solve_projected(&bc, z, tol, max_iterations, check, |v| Self::remove_means(comp, nc, v))?;
+        let rep = self
+            .mg
+            .solve_projected(&bc, z, tol, max_iterations, check, |v| {
+                Self::remove_means(comp, nc, v)
+            })?;
         Self::remove_means(comp, nc, z);
         Ok(rep)
     }
@@ -327,7 +339,11 @@ impl HeightSystem {
                 n[i] += bn[i];
             }
         }
-        let mean: Vec<f32> = s.iter().zip(&n).map(|(s, &n)| if n > 0 { (s / n as f64) as f32 } else { 0.0 }).collect();
+        let mean: Vec<f32> = s
+            .iter()
+            .zip(&n)
+            .map(|(s, &n)| if n > 0 { (s / n as f64) as f32 } else { 0.0 })
+            .collect();
         if mean.iter().all(|m| *m == 0.0) {
             return;
         }
@@ -377,7 +393,14 @@ impl HeightSystem {
                 if y + 1 < h {
                     add(i + w);
                 }
-                fill.push((i, if k > 0 { (s / f64::from(k)) as f32 } else { 0.0 }));
+                fill.push((
+                    i,
+                    if k > 0 {
+                        (s / f64::from(k)) as f32
+                    } else {
+                        0.0
+                    },
+                ));
             }
         }
         for (i, v) in fill {
@@ -433,7 +456,12 @@ impl HeightSystem {
                     (y > 0).then(|| i - w),
                     (y + 1 < h).then(|| i + w),
                 ];
-                if let Some(c) = nb.iter().flatten().map(|&j| self.comp[j]).find(|&c| c != u32::MAX) {
+                if let Some(c) = nb
+                    .iter()
+                    .flatten()
+                    .map(|&j| self.comp[j])
+                    .find(|&c| c != u32::MAX)
+                {
                     out[i] -= shift[c as usize];
                 }
             }
@@ -512,7 +540,11 @@ pub fn heights_from_normals(
     let mut z = match start {
         Some(s) => Split::from_fn(w, h, 0.0, |x, y| {
             let v = *s.at(x, y);
-            if d[y * w + x] && v.is_finite() { v } else { 0.0 }
+            if d[y * w + x] && v.is_finite() {
+                v
+            } else {
+                0.0
+            }
         }),
         None => Split::filled(w, h, 0f32),
     };

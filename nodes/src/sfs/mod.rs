@@ -33,6 +33,19 @@
 //! the stats. `normals` are the solved unit normals (paper frame), `(0, 0, 1)`
 //! outside the solved segments. Segments that touch the image border are
 //! solved too: their border pixels are not silhouette and stay free.
+//!
+//! **Bad input** (each tested): a light that is not finite or has `lz ≤ 0`
+//! and `λ ≤ 0` are errors naming the port or parameter. A job whose label has
+//! no pixel is skipped (Z_main 0, no entry in the report). A one-pixel
+//! segment is its own outline: Z_main 0 there. An all-white segment is
+//! `N = L` inside (Eq. 14) with the silhouette condition on the outline; an
+//! all-black one is attached shadow everywhere (only the smoothness and
+//! silhouette terms act). Every output is finite and inside its range.
+//!
+//! **Cost.** The default mode runs to convergence (mean normal change below
+//! `tolerance_deg` per outer iteration): seconds for a 200 px segment, tens
+//! of seconds for the four objects of a 1368×912 preview; a larger
+//! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
 
 pub mod coupled;
 pub mod heights;
@@ -261,7 +274,13 @@ struct Prepared {
     edges: coupled::Edges,
 }
 
-fn prepare(lev: &LevelData, light: [f32; 3], shape: Shape, white: f32, marks: &[Mark]) -> Result<Prepared, MarkError> {
+fn prepare(
+    lev: &LevelData,
+    light: [f32; 3],
+    shape: Shape,
+    white: f32,
+    marks: &[Mark],
+) -> Result<Prepared, MarkError> {
     let (w, h) = (lev.w, lev.h);
     let sets = pixel_sets(lev, light, shape == Shape::Convex, white, marks)?;
     let field = Field::new(w, h, &lev.y, &lev.in_d, &sets);
@@ -279,7 +298,11 @@ fn prepare(lev: &LevelData, light: [f32; 3], shape: Shape, white: f32, marks: &[
 }
 
 fn sys_edges(sys: &HeightSystem, right: bool) -> Split<bool> {
-    let s = if right { sys.edge_right() } else { sys.edge_down() };
+    let s = if right {
+        sys.edge_right()
+    } else {
+        sys.edge_down()
+    };
     Split {
         w: s.w,
         h: s.h,
@@ -305,7 +328,9 @@ fn state_from(lev: &LevelData, sets: &PixelSets, pq: &[(f32, f32)]) -> State {
         .collect();
     State {
         n: problem::split_of(w, h, [0.0, 0.0, 1.0], &n),
-        arc: Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| arcs_of_normal(n[y * w + x])),
+        arc: Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {
+            arcs_of_normal(n[y * w + x])
+        }),
         z: Split::filled(w, h, 0.0),
     }
 }
@@ -342,7 +367,11 @@ pub fn solve_segment(
             })
             .collect()
     };
-    let levels_wanted = if settings.mode == Mode::Paper { 1 } else { settings.max_levels.max(1) };
+    let levels_wanted = if settings.mode == Mode::Paper {
+        1
+    } else {
+        settings.max_levels.max(1)
+    };
     let mut pyramid = vec![fine];
     while pyramid.len() < levels_wanted {
         let last = &pyramid[pyramid.len() - 1];
@@ -361,8 +390,14 @@ pub fn solve_segment(
     let mut stats = Vec::new();
     if settings.mode == Mode::Paper {
         let lev = &pyramid[0];
-        let prep = prepare(lev, light, job.shape, settings.white_threshold, &to_marks(1.0))
-            .map_err(|e| mark_error(e, job.label))?;
+        let prep = prepare(
+            lev,
+            light,
+            job.shape,
+            settings.white_threshold,
+            &to_marks(1.0),
+        )
+        .map_err(|e| mark_error(e, job.label))?;
         let z0: Vec<f32> = lev.z_rough.iter().map(|&v| v * radius).collect();
         let pq = gradients_from_heights(lev.w, lev.h, &lev.in_d, &z0);
         let st = state_from(lev, &prep.sets, &pq);
@@ -370,9 +405,22 @@ pub fn solve_segment(
         let in_d = lev.count();
         let lam = lambda_fine as f32;
         let max = settings.max_iterations;
-        let (sweeps, last) = paper::solve(&prep.field, &mut n, lam, light, settings.tolerance_deg, max, in_d, |s| {
-            if s % 16 == 0 { check(s as f32 / max as f32 * 0.9) } else { Ok(()) }
-        })?;
+        let (sweeps, last) = paper::solve(
+            &prep.field,
+            &mut n,
+            lam,
+            light,
+            settings.tolerance_deg,
+            max,
+            in_d,
+            |s| {
+                if s % 16 == 0 {
+                    check(s as f32 / max as f32 * 0.9)
+                } else {
+                    Ok(())
+                }
+            },
+        )?;
         let e_paper = paper::energy(&prep.field, &n, lam, light);
         // Normalise, then Eq. 16 from Z_rough.
         for c in 0..2 {
@@ -433,7 +481,12 @@ pub fn solve_segment(
             }
             Err(e) => return Err(mark_error(e, job.label)),
         };
-        let Prepared { sets, field, mut sys, edges } = prep;
+        let Prepared {
+            sets,
+            field,
+            mut sys,
+            edges,
+        } = prep;
         let r_l = lev.radius.max(0.5);
         let (pq, z_init) = match &prev {
             None => {
@@ -549,9 +602,17 @@ pub fn segment_level(
                 let i = yy * w + x;
                 in_d[i] = true;
                 let g = gr[x];
-                yv[i] = if g.is_finite() { g.clamp(0.0, 1.0) } else { 0.0 };
+                yv[i] = if g.is_finite() {
+                    g.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 let z = zrr[x];
-                zr[i] = if z.is_finite() { z.clamp(0.0, 1.0) } else { 0.0 };
+                zr[i] = if z.is_finite() {
+                    z.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
             }
         }
     }
@@ -611,7 +672,10 @@ pub fn sfs(
     if !(settings.lambda > 0.0) || !settings.lambda.is_finite() {
         return Err(param_error(
             "lambda",
-            format!("is {}, but the smoothness weight must be > 0", settings.lambda),
+            format!(
+                "is {}, but the smoothness weight must be > 0",
+                settings.lambda
+            ),
         ));
     }
     let (w, h) = y.size();
@@ -636,7 +700,11 @@ pub fn sfs(
         let Some(bbox) = boxes[si] else {
             continue;
         };
-        let levels = if settings.mode == Mode::Paper { 1 } else { settings.max_levels.max(1) };
+        let levels = if settings.mode == Mode::Paper {
+            1
+        } else {
+            settings.max_levels.max(1)
+        };
         let (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
         let check = |f: f32| progress((ji as f32 + f.clamp(0.0, 1.0)) / total);
         let res = solve_segment(fine, crop, light, job, settings, &check)?;
@@ -658,10 +726,18 @@ pub fn sfs(
                 if !res.in_d[i] {
                     continue;
                 }
-                let v = if s > 1e-6 { (res.z[i] / s).clamp(lo, hi) } else { 0.0 };
+                let v = if s > 1e-6 {
+                    (res.z[i] / s).clamp(lo, hi)
+                } else {
+                    0.0
+                };
                 *zout.at_mut(x0 + x, y0 + yy) = if v.is_finite() { v } else { 0.0 };
                 let n = res.n[i];
-                *nout.at_mut(x0 + x, y0 + yy) = if n.iter().all(|c| c.is_finite()) { n } else { [0.0, 0.0, 1.0] };
+                *nout.at_mut(x0 + x, y0 + yy) = if n.iter().all(|c| c.is_finite()) {
+                    n
+                } else {
+                    [0.0, 0.0, 1.0]
+                };
             }
         }
         report.segments.push((job.label, res));
@@ -673,9 +749,17 @@ pub fn sfs(
 pub struct Sfs;
 
 const INPUTS: &[PortSpec] = &[
-    PortSpec::new("y", PortType::Gray, "albedo-normalised brightness Υ in [0, 1] (the `albedo` node)"),
+    PortSpec::new(
+        "y",
+        PortType::Gray,
+        "albedo-normalised brightness Υ in [0, 1] (the `albedo` node)",
+    ),
     PortSpec::new("labels", PortType::Labels, "the segments"),
-    PortSpec::new("light", PortType::Light, "unit light vector, paper frame, lz > 0"),
+    PortSpec::new(
+        "light",
+        PortType::Light,
+        "unit light vector, paper frame, lz > 0",
+    ),
     PortSpec::optional(
         "z_rough",
         PortType::Height,
@@ -689,7 +773,11 @@ const OUTPUTS: &[PortSpec] = &[
         PortType::Height,
         "Z_main per segment: convex in [0, 1], concave in [−1, 0], outline at 0",
     ),
-    PortSpec::new("normals", PortType::Normals, "the solved unit normals (paper frame)"),
+    PortSpec::new(
+        "normals",
+        PortType::Normals,
+        "the solved unit normals (paper frame)",
+    ),
 ];
 
 const SHAPES: ParamKind = ParamKind::Choice {
@@ -883,7 +971,11 @@ impl Node for Sfs {
         let light = check_light(light)?;
         crate::check::same_size("y", y.size(), "labels", labels.raster.size())?;
         let settings = Settings {
-            mode: if params.text("mode")? == "paper" { Mode::Paper } else { Mode::Coupled },
+            mode: if params.text("mode")? == "paper" {
+                Mode::Paper
+            } else {
+                Mode::Coupled
+            },
             lambda: params.float("lambda")?,
             white_threshold: params.float("white_threshold")? as f32,
             max_iterations: params.int("max_iterations")?.max(1) as usize,
@@ -893,10 +985,18 @@ impl Node for Sfs {
         if !(settings.lambda > 0.0) {
             return Err(param_error(
                 "lambda",
-                format!("is {}, but the smoothness weight must be > 0", settings.lambda),
+                format!(
+                    "is {}, but the smoothness weight must be > 0",
+                    settings.lambda
+                ),
             ));
         }
-        let jobs = jobs_from_params(labels, params.map("segments")?, params.map("marks")?, ctx.scale)?;
+        let jobs = jobs_from_params(
+            labels,
+            params.map("segments")?,
+            params.map("marks")?,
+            ctx.scale,
+        )?;
         let zr_owned;
         let z_rough: &Raster<f32> = match inputs.height_opt("z_rough")? {
             Some(z) => {
@@ -911,10 +1011,14 @@ impl Node for Sfs {
         };
         let progress = |f: f32| ctx.progress(f);
         let (z, n, report) = sfs(y, labels, light, z_rough, &jobs, &settings, &progress)?;
-        Ok(stats(Outputs::new(vec![
-            Value::Height(Arc::new(z)),
-            Value::Normals(Arc::new(n)),
-        ]), &report, &settings))
+        Ok(stats(
+            Outputs::new(vec![
+                Value::Height(Arc::new(z)),
+                Value::Normals(Arc::new(n)),
+            ]),
+            &report,
+            &settings,
+        ))
     }
 }
 
@@ -934,14 +1038,35 @@ fn inflate_default_smoothing() -> f64 {
 /// Adds the report's numbers to the outputs.
 fn stats(out: Outputs, report: &Report, settings: &Settings) -> Outputs {
     let segs = &report.segments;
-    let fine_iters: usize = segs.iter().map(|(_, r)| r.levels.last().map_or(0, |l| l.iterations)).sum();
-    let all_iters: usize = segs.iter().flat_map(|(_, r)| r.levels.iter().map(|l| l.iterations)).sum();
-    let cg: usize = segs.iter().flat_map(|(_, r)| r.levels.iter().map(|l| l.cg)).sum();
+    let fine_iters: usize = segs
+        .iter()
+        .map(|(_, r)| r.levels.last().map_or(0, |l| l.iterations))
+        .sum();
+    let all_iters: usize = segs
+        .iter()
+        .flat_map(|(_, r)| r.levels.iter().map(|l| l.iterations))
+        .sum();
+    let cg: usize = segs
+        .iter()
+        .flat_map(|(_, r)| r.levels.iter().map(|l| l.cg))
+        .sum();
     let energy: f64 = segs.iter().map(|(_, r)| r.energy).sum();
-    let terms = segs.iter().fold([0.0; 3], |a, (_, r)| [a[0] + r.terms[0], a[1] + r.terms[1], a[2] + r.terms[2]]);
-    let change = segs.iter().map(|(_, r)| r.levels.last().map_or(0.0, |l| l.last_change_deg)).fold(0.0, f64::max);
+    let terms = segs.iter().fold([0.0; 3], |a, (_, r)| {
+        [a[0] + r.terms[0], a[1] + r.terms[1], a[2] + r.terms[2]]
+    });
+    let change = segs
+        .iter()
+        .map(|(_, r)| r.levels.last().map_or(0.0, |l| l.last_change_deg))
+        .fold(0.0, f64::max);
     let residual = segs.iter().map(|(_, r)| r.residual).fold(0.0, f64::max);
-    let (zmin, zmax) = segs.iter().flat_map(|(_, r)| r.z.iter().zip(&r.in_d).filter(|(_, d)| **d).map(|(&v, _)| v))
+    let (zmin, zmax) = segs
+        .iter()
+        .flat_map(|(_, r)| {
+            r.z.iter()
+                .zip(&r.in_d)
+                .filter(|(_, d)| **d)
+                .map(|(&v, _)| v)
+        })
         .fold((0f32, 0f32), |(a, b), v| (a.min(v), b.max(v)));
     let counts = segs.iter().fold([0usize; 6], |mut a, (_, r)| {
         a.iter_mut().zip(r.counts).for_each(|(x, y)| *x += y);
@@ -949,14 +1074,27 @@ fn stats(out: Outputs, report: &Report, settings: &Settings) -> Outputs {
     });
     let mut levels = String::new();
     for (label, r) in segs {
-        let l: Vec<String> = r.levels.iter().map(|l| format!("{}x{}:{}", l.size.0, l.size.1, l.iterations)).collect();
-        levels.push_str(&format!("segment {label} (λ_px {:.3}, r {:.1} px): {}\n", r.lambda_px, r.radius, l.join(" → ")));
+        let l: Vec<String> = r
+            .levels
+            .iter()
+            .map(|l| format!("{}x{}:{}", l.size.0, l.size.1, l.iterations))
+            .collect();
+        levels.push_str(&format!(
+            "segment {label} (λ_px {:.3}, r {:.1} px): {}\n",
+            r.lambda_px,
+            r.radius,
+            l.join(" → ")
+        ));
     }
     let note = match settings.mode {
-        Mode::Coupled => "coupled: E = data + λ·smoothness + μ·Eq.16 over unit normals and heights; \
-                          iterations are outer iterations (2 red-black normal sweeps + 1 height solve)",
-        Mode::Paper => "paper: literal unnormalised Eq. 11, red-black SOR (ω = 1.9), normalised at \
-                        the end; energy is Eq. 11 before normalising; iterations are SOR sweeps",
+        Mode::Coupled => {
+            "coupled: E = data + λ·smoothness + μ·Eq.16 over unit normals and heights; \
+                          iterations are outer iterations (2 red-black normal sweeps + 1 height solve)"
+        }
+        Mode::Paper => {
+            "paper: literal unnormalised Eq. 11, red-black SOR (ω = 1.9), normalised at \
+                        the end; energy is Eq. 11 before normalising; iterations are SOR sweeps"
+        }
     };
     out.with_stat("iterations", Stat::Int(fine_iters as i64))
         .with_stat("iterations_all_levels", Stat::Int(all_iters as i64))

@@ -37,7 +37,6 @@ pub const COARSEST_CELLS: usize = 256;
 /// Factor applied to the coarse edge weights (see the module doc).
 const COARSE_SCALE: f32 = 0.5;
 
-
 /// One level of the hierarchy.
 #[derive(Clone, Debug)]
 pub struct Level {
@@ -54,9 +53,23 @@ pub struct Level {
 
 /// The rows `y − 1` and `y + 1` of `a`, or `zeros` beyond the grid.
 #[inline(always)]
-fn up_down<'a>(a: &'a [f32], hw: usize, h: usize, y: usize, zeros: &'a [f32]) -> (&'a [f32], &'a [f32]) {
-    let up = if y > 0 { &a[(y - 1) * hw..y * hw] } else { zeros };
-    let down = if y + 1 < h { &a[(y + 1) * hw..(y + 2) * hw] } else { zeros };
+fn up_down<'a>(
+    a: &'a [f32],
+    hw: usize,
+    h: usize,
+    y: usize,
+    zeros: &'a [f32],
+) -> (&'a [f32], &'a [f32]) {
+    let up = if y > 0 {
+        &a[(y - 1) * hw..y * hw]
+    } else {
+        zeros
+    };
+    let down = if y + 1 < h {
+        &a[(y + 1) * hw..(y + 2) * hw]
+    } else {
+        zeros
+    };
     (up, down)
 }
 
@@ -64,13 +77,7 @@ fn up_down<'a>(a: &'a [f32], hw: usize, h: usize, y: usize, zeros: &'a [f32]) ->
 /// entry, combined with the entry's own value by `f(k, neighbour_sum)`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn row_neighbours(
-    lev: &Level,
-    c: usize,
-    y: usize,
-    zo: &[f32],
-    mut f: impl FnMut(usize, f32),
-) {
+fn row_neighbours(lev: &Level, c: usize, y: usize, zo: &[f32], mut f: impl FnMut(usize, f32)) {
     let (hw, h) = (lev.er.hw, lev.er.h);
     let o = 1 - c;
     let t = shift(c, y);
@@ -79,7 +86,11 @@ fn row_neighbours(
     let ers = lev.er.row(c, y);
     let ero = lev.er.row(o, y);
     let eds = lev.ed.row(c, y);
-    let edu = if y > 0 { lev.ed.row(o, y - 1) } else { &lev.zeros[..] };
+    let edu = if y > 0 {
+        lev.ed.row(o, y - 1)
+    } else {
+        &lev.zeros[..]
+    };
     let vert = |k: usize| eds[k] * zd[k] + edu[k] * zu[k];
     if hw == 0 {
         return;
@@ -375,7 +386,9 @@ impl Multigrid {
         let last = self.levels.len() - 1;
         let (lev, rest) = self.levels[l..].split_first().expect("level exists");
         let (wk, wrest) = self.work[l..].split_first_mut().expect("work exists");
-        wk.x.c.iter_mut().for_each(|v| v.iter_mut().for_each(|x| *x = 0.0));
+        wk.x.c
+            .iter_mut()
+            .for_each(|v| v.iter_mut().for_each(|x| *x = 0.0));
         if l == last {
             let (w, h) = lev.size();
             let sweeps = 2 * (w + h) + 8;
@@ -523,7 +536,9 @@ mod tests {
         for (w, h, hole) in [(64, 64, false), (101, 77, true)] {
             let mut mg = Multigrid::new(square_level(w, h, hole));
             // A consistent right-hand side: A applied to a smooth field.
-            let zt = Split::from_fn(w, h, 0f32, |x, y| ((x as f32) * 0.1).sin() + (y as f32 * 0.07).cos());
+            let zt = Split::from_fn(w, h, 0f32, |x, y| {
+                ((x as f32) * 0.1).sin() + (y as f32 * 0.07).cos()
+            });
             let mut b = Split::filled(w, h, 0f32);
             mg.levels[0].apply_into(&zt, &mut b, None);
             let mut z = Split::filled(w, h, 0f32);
@@ -540,7 +555,10 @@ mod tests {
                 factors.push(n / last);
                 last = n;
             }
-            eprintln!("{w}x{h} hole {hole}: levels {} factors {factors:.3?}", mg.depth());
+            eprintln!(
+                "{w}x{h} hole {hole}: levels {} factors {factors:.3?}",
+                mg.depth()
+            );
             assert!(factors[..4].iter().all(|&f| f < 0.4), "{factors:?}");
         }
     }

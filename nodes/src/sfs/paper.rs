@@ -28,7 +28,8 @@ pub fn sor_sweep(field: &Field, n: &mut Split<[f32; 3]>, lambda: f32, light: [f3
     let mut change = 0.0;
     for c in 0..2 {
         let [n0, n1] = &mut n.c;
-        let (nm, no): (&mut Vec<[f32; 3]>, &Vec<[f32; 3]>) = if c == 0 { (n0, n1) } else { (n1, n0) };
+        let (nm, no): (&mut Vec<[f32; 3]>, &Vec<[f32; 3]>) =
+            if c == 0 { (n0, n1) } else { (n1, n0) };
         let rows: Vec<f64> = nm
             .par_chunks_mut(hw)
             .enumerate()
@@ -100,7 +101,8 @@ pub fn energy(field: &Field, n: &Split<[f32; 3]>, lambda: f32, light: [f32; 3]) 
                 let ind = field.flags.get(x, y) & IN_D != 0;
                 let v = n.get(x, y);
                 if ind {
-                    let r = field.y.get(x, y) - (v[0] * light[0] + v[1] * light[1] + v[2] * light[2]);
+                    let r =
+                        field.y.get(x, y) - (v[0] * light[0] + v[1] * light[1] + v[2] * light[2]);
                     e += f64::from(r * r);
                 }
                 let mut pair = |x2: usize, y2: usize| {

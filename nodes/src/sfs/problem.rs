@@ -326,7 +326,11 @@ pub fn pixel_sets(
             let s = if m.max { 1.0 } else { -1.0 };
             let dir = [s * o[0], s * o[1], 0.0];
             let dl = dir[0] * light[0] + dir[1] * light[1];
-            let u = [dir[0] - dl * light[0], dir[1] - dl * light[1], -dl * light[2]];
+            let u = [
+                dir[0] - dl * light[0],
+                dir[1] - dl * light[1],
+                -dl * light[2],
+            ];
             let un = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
             if un < 1e-6 {
                 continue;

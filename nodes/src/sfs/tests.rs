@@ -32,7 +32,14 @@ fn heights_from_exact_normals_of_a_smooth_surface() {
         [(-zx / n) as f32, (zy / n) as f32, (1.0 / n) as f32]
     });
     let (z, rep) =
-        heights_from_normals(&normals, &mask, None, &HeightsOptions::default(), |_| Ok(())).unwrap();
+        heights_from_normals(
+            &normals,
+            &mask,
+            None,
+            &HeightsOptions::default(),
+            |_| Ok(()),
+        )
+        .unwrap();
     // Compare up to the constant.
     let m = mask.data();
     let pairs: Vec<(f64, f64)> = z
@@ -45,9 +52,20 @@ fn heights_from_exact_normals_of_a_smooth_surface() {
         .collect();
     let n = pairs.len() as f64;
     let off = pairs.iter().map(|(a, t)| t - a).sum::<f64>() / n;
-    let rmse = (pairs.iter().map(|(a, t)| (a + off - t).powi(2)).sum::<f64>() / n).sqrt();
-    let (lo, hi) = pairs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), (_, t)| (lo.min(*t), hi.max(*t)));
-    eprintln!("rmse {rmse:.5} range {:.3} rel {:.2e} {rep:?}", hi - lo, rmse / (hi - lo));
+    let rmse = (pairs
+        .iter()
+        .map(|(a, t)| (a + off - t).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let (lo, hi) = pairs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), (_, t)| {
+        (lo.min(*t), hi.max(*t))
+    });
+    eprintln!(
+        "rmse {rmse:.5} range {:.3} rel {:.2e} {rep:?}",
+        hi - lo,
+        rmse / (hi - lo)
+    );
     assert!(rmse < 1e-3 * (hi - lo), "rmse {rmse} range {}", hi - lo);
     assert!(rep.iterations < 20, "{rep:?}");
 }
@@ -67,14 +85,27 @@ pub(super) struct Case {
 
 pub(super) fn light_deg(theta: f64, phi: f64) -> [f32; 3] {
     let (t, p) = (theta.to_radians(), phi.to_radians());
-    [(t.sin() * p.cos()) as f32, (t.sin() * p.sin()) as f32, t.cos() as f32]
+    [
+        (t.sin() * p.cos()) as f32,
+        (t.sin() * p.sin()) as f32,
+        t.cos() as f32,
+    ]
 }
 
 pub(super) fn sphere_case(size: usize, r: f64, light: [f32; 3]) -> Case {
     let img = rilievo_synth::sphere(size, r, light.map(f64::from), 0.0);
     let y = Raster::from_vec(size, size, img.gray.clone()).unwrap();
-    let labels = Labels::from_raster(Raster::from_vec(size, size, img.mask.iter().map(|&m| u32::from(m)).collect()).unwrap());
-    Case { y, labels, normals: img.normals, height: img.height_px, mask: img.mask, light }
+    let labels = Labels::from_raster(
+        Raster::from_vec(size, size, img.mask.iter().map(|&m| u32::from(m)).collect()).unwrap(),
+    );
+    Case {
+        y,
+        labels,
+        normals: img.normals,
+        height: img.height_px,
+        mask: img.mask,
+        light,
+    }
 }
 
 pub(super) fn z_rough_of(labels: &Labels) -> Raster<f32> {
@@ -121,29 +152,63 @@ pub(super) fn evaluate(case: &Case, n: &Raster<[f32; 3]>, z: &Raster<f32>) -> (f
         za.push(f64::from(z.data()[i]));
         zb.push(f64::from(case.height[i]));
     }
-    (lit / nl.max(1) as f64, sh / ns.max(1) as f64, corr(&za, &zb))
+    (
+        lit / nl.max(1) as f64,
+        sh / ns.max(1) as f64,
+        corr(&za, &zb),
+    )
 }
 
 pub(super) fn run(case: &Case, settings: &Settings) -> (Raster<f32>, Raster<[f32; 3]>, Report) {
     let zr = z_rough_of(&case.labels);
-    let jobs = vec![Job { label: 1, shape: Shape::Convex, marks: vec![] }];
-    sfs(&case.y, &case.labels, case.light, &zr, &jobs, settings, &|_| Ok(())).unwrap()
+    let jobs = vec![Job {
+        label: 1,
+        shape: Shape::Convex,
+        marks: vec![],
+    }];
+    sfs(
+        &case.y,
+        &case.labels,
+        case.light,
+        &zr,
+        &jobs,
+        settings,
+        &|_| Ok(()),
+    )
+    .unwrap()
 }
 
 /// The five lights of the accuracy test: (θ off the view axis, azimuth φ), degrees.
-const LIGHTS: [(f64, f64); 5] = [(0.0, 0.0), (15.0, 200.0), (30.0, 30.0), (45.0, 120.0), (45.0, 75.0)];
+const LIGHTS: [(f64, f64); 5] = [
+    (0.0, 0.0),
+    (15.0, 200.0),
+    (30.0, 30.0),
+    (45.0, 120.0),
+    (45.0, 75.0),
+];
 
 /// One row of the sphere table: lit error, shadow error, height correlation,
 /// fine-level iterations.
 fn sphere_row(size: usize, theta: f64, phi: f64, mode: Mode) -> (f64, f64, f64, usize, bool) {
     let case = sphere_case(size, size as f64 * 0.44, light_deg(theta, phi));
-    let s = Settings { mode, ..Settings::default() };
+    let s = Settings {
+        mode,
+        ..Settings::default()
+    };
     let (z, n, rep) = run(&case, &s);
     let (lit, sh, c) = evaluate(&case, &n, &z);
     let r = &rep.segments[0].1;
     let fine = r.levels.last().copied().unwrap_or_default();
-    assert!(z.data().iter().all(|v| v.is_finite()) && n.data().iter().flatten().all(|v| v.is_finite()));
-    (lit, sh, c, fine.iterations, fine.iterations < s.max_iterations)
+    assert!(
+        z.data().iter().all(|v| v.is_finite()) && n.data().iter().flatten().all(|v| v.is_finite())
+    );
+    (
+        lit,
+        sh,
+        c,
+        fine.iterations,
+        fine.iterations < s.max_iterations,
+    )
 }
 
 /// The sphere table of both modes; thresholds of the issue on the default.
@@ -164,8 +229,14 @@ fn sphere_table(size: usize) {
             10.0
         };
         let min_corr = if t <= 30.0 { 0.98 } else { 0.95 };
-        assert!(lit <= max_err, "θ {t} φ {p}: lit error {lit:.2}° > {max_err}°");
-        assert!(c >= min_corr, "θ {t} φ {p}: height correlation {c:.4} < {min_corr}");
+        assert!(
+            lit <= max_err,
+            "θ {t} φ {p}: lit error {lit:.2}° > {max_err}°"
+        );
+        assert!(
+            c >= min_corr,
+            "θ {t} φ {p}: height correlation {c:.4} < {min_corr}"
+        );
     }
 }
 
@@ -175,7 +246,7 @@ fn sphere_accuracy_under_five_lights() {
 }
 
 #[test]
-#[ignore = "long: the same table at 160 px (about 25 s in debug)"]
+#[ignore = "long: the same table at 160 px (about 20 s in release, run with --release)"]
 fn sphere_accuracy_160px() {
     sphere_table(160);
 }
@@ -186,17 +257,27 @@ fn probe_caps() {
     for (t, p) in [(0.0, 0.0), (30.0, 30.0), (45.0, 120.0)] {
         let case = sphere_case(160, 70.0, light_deg(t, p));
         for cap in [10, 20, 40, 80, 160, 320, 3000] {
-            let s = Settings { max_iterations: cap, ..Settings::default() };
+            let s = Settings {
+                max_iterations: cap,
+                ..Settings::default()
+            };
             let t0 = std::time::Instant::now();
             let (z, n, rep) = run(&case, &s);
             let (lit, sh, c) = evaluate(&case, &n, &z);
             let r = &rep.segments[0].1;
-            let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg)).collect();
-            eprintln!("θ {t} cap {cap}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.3} levels {lv:?} {:.3}s", r.energy, t0.elapsed().as_secs_f64());
+            let lv: Vec<_> = r
+                .levels
+                .iter()
+                .map(|l| (l.size.0, l.iterations, l.cg))
+                .collect();
+            eprintln!(
+                "θ {t} cap {cap}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:.3} levels {lv:?} {:.3}s",
+                r.energy,
+                t0.elapsed().as_secs_f64()
+            );
         }
     }
 }
-
 
 // ---- the node, bad input, determinism, cancellation ----
 
@@ -221,19 +302,33 @@ fn eval_node(
     let values: Vec<ParamValue> = node
         .params()
         .iter()
-        .map(|p| over.iter().find(|(n, _)| *n == p.name).map_or_else(|| p.kind.default_value(), |(_, v)| v.clone()))
+        .map(|p| {
+            over.iter()
+                .find(|(n, _)| *n == p.name)
+                .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
+        })
         .collect();
     let files = BTreeMap::new();
     let ctx = EvalCtx::new(1.0, crate::node::Limits::default(), cancel, &|_| {});
-    node.eval(&Inputs::new(node.inputs(), &inputs), &Params::new(node.params(), &values, &files), &ctx)
+    node.eval(
+        &Inputs::new(node.inputs(), &inputs),
+        &Params::new(node.params(), &values, &files),
+        &ctx,
+    )
 }
 
 fn outputs_are_finite(out: &Outputs) -> (Raster<f32>, Raster<[f32; 3]>) {
     let (Value::Height(z), Value::Normals(n)) = (&out.values[0], &out.values[1]) else {
         panic!("outputs are not (height, normals)");
     };
-    assert!(z.data().iter().all(|v| v.is_finite()), "Z_main has a non-finite value");
-    assert!(n.data().iter().flatten().all(|v| v.is_finite()), "a normal is not finite");
+    assert!(
+        z.data().iter().all(|v| v.is_finite()),
+        "Z_main has a non-finite value"
+    );
+    assert!(
+        n.data().iter().flatten().all(|v| v.is_finite()),
+        "a normal is not finite"
+    );
     ((**z).clone(), (**n).clone())
 }
 
@@ -244,7 +339,12 @@ fn small_sphere() -> Case {
 #[test]
 fn a_light_away_from_the_viewer_or_not_finite_is_an_error() {
     let c = small_sphere();
-    for l in [[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, f32::NAN, 1.0], [f32::INFINITY, 0.0, 1.0]] {
+    for l in [
+        [0.0, 0.0, -1.0],
+        [1.0, 0.0, 0.0],
+        [0.0, f32::NAN, 1.0],
+        [f32::INFINITY, 0.0, 1.0],
+    ] {
         let e = eval_node(&c.y, &c.labels, l, &[], &CancelToken::new()).unwrap_err();
         let msg = e.to_string();
         assert!(msg.contains("light") && msg.contains("lz > 0"), "{msg}");
@@ -255,15 +355,31 @@ fn a_light_away_from_the_viewer_or_not_finite_is_an_error() {
 fn a_lambda_of_zero_or_less_is_an_error() {
     let c = small_sphere();
     for lam in [0.0, -1.0] {
-        let e = eval_node(&c.y, &c.labels, c.light, &[("lambda", ParamValue::Float(lam))], &CancelToken::new())
-            .unwrap_err();
-        assert!(e.to_string().contains("lambda") && e.to_string().contains("> 0"), "{e}");
+        let e = eval_node(
+            &c.y,
+            &c.labels,
+            c.light,
+            &[("lambda", ParamValue::Float(lam))],
+            &CancelToken::new(),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("lambda") && e.to_string().contains("> 0"),
+            "{e}"
+        );
     }
     // The pure function refuses it too (NaN included).
     let zr = z_rough_of(&c.labels);
-    let jobs = vec![Job { label: 1, shape: Shape::Convex, marks: vec![] }];
+    let jobs = vec![Job {
+        label: 1,
+        shape: Shape::Convex,
+        marks: vec![],
+    }];
     for lam in [0.0, f64::NAN] {
-        let s = Settings { lambda: lam, ..Settings::default() };
+        let s = Settings {
+            lambda: lam,
+            ..Settings::default()
+        };
         assert!(sfs(&c.y, &c.labels, c.light, &zr, &jobs, &s, &|_| Ok(())).is_err());
     }
 }
@@ -273,19 +389,41 @@ fn an_empty_segment_is_skipped_and_a_one_pixel_segment_is_flat() {
     let c = small_sphere();
     let zr = z_rough_of(&c.labels);
     // Label 7 has no pixel: nothing solved, Z_main 0.
-    let jobs = vec![Job { label: 7, shape: Shape::Convex, marks: vec![] }];
-    let (z, _, rep) = sfs(&c.y, &c.labels, c.light, &zr, &jobs, &Settings::default(), &|_| Ok(())).unwrap();
+    let jobs = vec![Job {
+        label: 7,
+        shape: Shape::Convex,
+        marks: vec![],
+    }];
+    let (z, _, rep) = sfs(
+        &c.y,
+        &c.labels,
+        c.light,
+        &zr,
+        &jobs,
+        &Settings::default(),
+        &|_| Ok(()),
+    )
+    .unwrap();
     assert!(rep.segments.is_empty() && z.data().iter().all(|&v| v == 0.0));
     // A one-pixel segment beside the sphere, in both modes: finite, height 0.
     let mut raster = c.labels.raster.clone();
     *raster.at_mut(2, 2) = 9;
     let labels = Labels::from_raster(raster);
     for mode in ["coupled", "paper"] {
-        let out = eval_node(&c.y, &labels, c.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
-            .unwrap();
+        let out = eval_node(
+            &c.y,
+            &labels,
+            c.light,
+            &[("mode", ParamValue::Text(mode.into()))],
+            &CancelToken::new(),
+        )
+        .unwrap();
         let (z, _) = outputs_are_finite(&out);
         assert_eq!(*z.at(2, 2), 0.0, "{mode}");
-        assert!(z.data().iter().any(|&v| v > 0.5), "{mode}: the sphere is still solved");
+        assert!(
+            z.data().iter().any(|&v| v > 0.5),
+            "{mode}: the sphere is still solved"
+        );
     }
 }
 
@@ -296,20 +434,38 @@ fn a_segment_cut_by_the_image_border_is_solved_with_a_free_border() {
     let (w, h) = (40, 64);
     let crop = |r: &Raster<f32>| Raster::from_fn(w, h, |x, y| *r.at(x + 24, y));
     let y = crop(&full.y);
-    let labels = Labels::from_raster(Raster::from_fn(w, h, |x, yy| *full.labels.raster.at(x + 24, yy)));
+    let labels = Labels::from_raster(Raster::from_fn(w, h, |x, yy| {
+        *full.labels.raster.at(x + 24, yy)
+    }));
     for mode in ["coupled", "paper"] {
-        let out = eval_node(&y, &labels, full.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
-            .unwrap();
+        let out = eval_node(
+            &y,
+            &labels,
+            full.light,
+            &[("mode", ParamValue::Text(mode.into()))],
+            &CancelToken::new(),
+        )
+        .unwrap();
         let (z, n) = outputs_are_finite(&out);
         let border_px = out.stats.get("border_cut_px").cloned();
-        assert!(matches!(border_px, Some(Stat::Int(k)) if k > 0), "{mode}: {border_px:?}");
+        assert!(
+            matches!(border_px, Some(Stat::Int(k)) if k > 0),
+            "{mode}: {border_px:?}"
+        );
         // Heights are highest next to the cut (the sphere's centre) and fall towards the outline.
         let mid = h / 2;
-        assert!(*z.at(0, mid) > *z.at(20, mid) && *z.at(20, mid) > 0.0, "{mode}");
+        assert!(
+            *z.at(0, mid) > *z.at(20, mid) && *z.at(20, mid) > 0.0,
+            "{mode}"
+        );
         if mode == "coupled" {
             // Normals at the cut point to the viewer, as the truth does there.
             let t = full.normals[mid * 64 + 24 + 1];
-            assert!(angle(*n.at(1, mid), t) < 15.0, "{mode}: {:?} vs {t:?}", n.at(1, mid));
+            assert!(
+                angle(*n.at(1, mid), t) < 15.0,
+                "{mode}: {:?} vs {t:?}",
+                n.at(1, mid)
+            );
         }
     }
 }
@@ -320,8 +476,14 @@ fn an_all_white_or_all_black_segment_gives_a_finite_documented_result() {
     for (v, name) in [(1.0f32, "white"), (0.0, "black")] {
         let y = c.y.map(|_| v);
         for mode in ["coupled", "paper"] {
-            let out = eval_node(&y, &c.labels, c.light, &[("mode", ParamValue::Text(mode.into()))], &CancelToken::new())
-                .unwrap();
+            let out = eval_node(
+                &y,
+                &c.labels,
+                c.light,
+                &[("mode", ParamValue::Text(mode.into()))],
+                &CancelToken::new(),
+            )
+            .unwrap();
             let (z, n) = outputs_are_finite(&out);
             // Z_main stays inside its documented range, 0 outside the segment.
             for i in 0..c.mask.len() {
@@ -334,9 +496,16 @@ fn an_all_white_or_all_black_segment_gives_a_finite_documented_result() {
             if v == 1.0 {
                 // All white: every pixel is N = L (Eq. 14), a tilted plane clamped to the outline.
                 let white = out.stats.get("white_px").cloned();
-                assert!(matches!(white, Some(Stat::Int(k)) if k > 0), "{mode}: {white:?}");
+                assert!(
+                    matches!(white, Some(Stat::Int(k)) if k > 0),
+                    "{mode}: {white:?}"
+                );
                 // The centre pixel (white, not on the outline) keeps N = L.
-                assert!(angle(*n.at(24, 24), c.light) < 0.5, "{mode}: {:?}", n.at(24, 24));
+                assert!(
+                    angle(*n.at(24, 24), c.light) < 0.5,
+                    "{mode}: {:?}",
+                    n.at(24, 24)
+                );
             }
         }
     }
@@ -346,19 +515,31 @@ fn an_all_white_or_all_black_segment_gives_a_finite_documented_result() {
 fn the_node_reports_its_stats_and_is_bit_identical_across_thread_counts() {
     let c = small_sphere();
     let run_with = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| eval_node(&c.y, &c.labels, c.light, &[], &CancelToken::new()).unwrap())
     };
     let (a, b) = (run_with(1), run_with(2));
     assert!(a.values[0].bit_eq(&b.values[0]) && a.values[1].bit_eq(&b.values[1]));
     let names: Vec<&str> = a.stats.keys().map(String::as_str).collect();
-    for k in ["iterations", "energy", "height_residual", "cg_iterations", "levels"] {
+    for k in [
+        "iterations",
+        "energy",
+        "height_residual",
+        "cg_iterations",
+        "levels",
+    ] {
         assert!(names.contains(&k), "missing stat {k}: {names:?}");
     }
     let it = a.stats.get("iterations").cloned();
     assert!(matches!(it, Some(Stat::Int(k)) if k > 0), "{it:?}");
     let e = a.stats.get("energy").cloned();
-    assert!(matches!(e, Some(Stat::Float(x)) if x.is_finite() && x > 0.0), "{e:?}");
+    assert!(
+        matches!(e, Some(Stat::Float(x)) if x.is_finite() && x > 0.0),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -373,7 +554,10 @@ fn cancellation_stops_the_solve() {
 #[test]
 #[ignore = "probe: a sphere with ambient light, printed"]
 fn probe_ambient() {
-    let size: usize = std::env::var("PROBE_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(96);
+    let size: usize = std::env::var("PROBE_SIZE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(96);
     let l = [-0.45f32, -0.55, 0.70];
     let nl = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
     let mut case = sphere_case(size, size as f64 * 0.44, l.map(|c| c / nl));
@@ -392,8 +576,16 @@ fn probe_ambient() {
         let (z, n, rep) = run(&c2, &Settings::default());
         let (lit, sh, c) = evaluate(&c2, &n, &z);
         let r = &rep.segments[0].1;
-        let lv: Vec<_> = r.levels.iter().map(|l| (l.size.0, l.iterations, l.cg, l.energy)).collect();
-        eprintln!("ambient {amb}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:?} {lv:?} {:.2}s", r.terms, t0.elapsed().as_secs_f64());
+        let lv: Vec<_> = r
+            .levels
+            .iter()
+            .map(|l| (l.size.0, l.iterations, l.cg, l.energy))
+            .collect();
+        eprintln!(
+            "ambient {amb}: lit {lit:.2} shadow {sh:.2} corr {c:.4} E {:?} {lv:?} {:.2}s",
+            r.terms,
+            t0.elapsed().as_secs_f64()
+        );
     }
 }
 
@@ -406,14 +598,26 @@ fn warm_started_height_solves_do_not_drift_on_an_inconsistent_right_hand_side() 
     let (w, h) = (60, 50);
     let mask = irregular_mask(w, h);
     let dom = mask.data().to_vec();
-    let mut sys = HeightSystem::new(w, h, &dom, &vec![false; w * h], &HeightSystem::outline_anchors(w, h, &dom));
+    let mut sys = HeightSystem::new(
+        w,
+        h,
+        &dom,
+        &vec![false; w * h],
+        &HeightSystem::outline_anchors(w, h, &dom),
+    );
     let mut z = split::Split::filled(w, h, 0f32);
     for k in 0..200 {
         // A varying field plus an inconsistent constant part on the domain.
         let b = split::Split::from_fn(w, h, 0f32, |x, y| {
-            if dom[y * w + x] { ((x * 7 + y * 3 + k) % 11) as f32 - 5.0 + 0.01 } else { 0.0 }
+            if dom[y * w + x] {
+                ((x * 7 + y * 3 + k) % 11) as f32 - 5.0 + 0.01
+            } else {
+                0.0
+            }
         });
-        let rep = sys.solve(&b, &mut z, 1e-5, 30, |_| Ok::<(), NodeError>(())).unwrap();
+        let rep = sys
+            .solve(&b, &mut z, 1e-5, 30, |_| Ok::<(), NodeError>(()))
+            .unwrap();
         assert!(rep.relative_residual.is_finite());
         let zmax = z.c.iter().flatten().fold(0f32, |a, v| a.max(v.abs()));
         assert!(zmax.is_finite() && zmax < 1e4, "solve {k}: max |z| {zmax}");

@@ -9,7 +9,9 @@ use super::*;
 const N: usize = 256;
 
 fn data(name: &str) -> Vec<u8> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sfs").join(name);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/sfs")
+        .join(name);
     std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
@@ -19,7 +21,10 @@ fn npy(name: &str) -> Vec<f64> {
     assert_eq!(&b[..6], b"\x93NUMPY");
     let hl = usize::from(u16::from_le_bytes([b[8], b[9]]));
     let header = std::str::from_utf8(&b[10..10 + hl]).unwrap();
-    assert!(header.contains("'<f8'") && header.contains("False") && header.contains("(256, 256)"), "{header}");
+    assert!(
+        header.contains("'<f8'") && header.contains("False") && header.contains("(256, 256)"),
+        "{header}"
+    );
     b[10 + hl..]
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
@@ -47,7 +52,10 @@ fn pgm(name: &str) -> Vec<f32> {
         }
     }
     assert_eq!(tokens, ["P5", "256", "256", "255"]);
-    b[i + 1..i + 1 + N * N].iter().map(|&v| f32::from(v) / 255.0).collect()
+    b[i + 1..i + 1 + N * N]
+        .iter()
+        .map(|&v| f32::from(v) / 255.0)
+        .collect()
 }
 
 /// The bust: the largest 4-connected component of depth > 0, holes filled.
@@ -64,9 +72,14 @@ fn bust_mask(depth: &[f64]) -> Vec<bool> {
         while let Some(i) = stack.pop() {
             size += 1;
             let (x, y) = (i % N, i / N);
-            for j in [(x > 0).then(|| i - 1), (x + 1 < N).then(|| i + 1), (y > 0).then(|| i - N), (y + 1 < N).then(|| i + N)]
-                .into_iter()
-                .flatten()
+            for j in [
+                (x > 0).then(|| i - 1),
+                (x + 1 < N).then(|| i + 1),
+                (y > 0).then(|| i - N),
+                (y + 1 < N).then(|| i + N),
+            ]
+            .into_iter()
+            .flatten()
             {
                 if pos[j] && comp[j] == usize::MAX {
                     comp[j] = s;
@@ -81,13 +94,20 @@ fn bust_mask(depth: &[f64]) -> Vec<bool> {
     let m: Vec<bool> = comp.iter().map(|&c| c == best.0).collect();
     // Fill holes: whatever the outside cannot reach from the border is inside.
     let mut out = vec![false; N * N];
-    let mut stack: Vec<usize> = (0..N * N).filter(|&i| (i % N == 0 || i % N == N - 1 || i / N == 0 || i / N == N - 1) && !m[i]).collect();
+    let mut stack: Vec<usize> = (0..N * N)
+        .filter(|&i| (i % N == 0 || i % N == N - 1 || i / N == 0 || i / N == N - 1) && !m[i])
+        .collect();
     stack.iter().for_each(|&i| out[i] = true);
     while let Some(i) = stack.pop() {
         let (x, y) = (i % N, i / N);
-        for j in [(x > 0).then(|| i - 1), (x + 1 < N).then(|| i + 1), (y > 0).then(|| i - N), (y + 1 < N).then(|| i + N)]
-            .into_iter()
-            .flatten()
+        for j in [
+            (x > 0).then(|| i - 1),
+            (x + 1 < N).then(|| i + 1),
+            (y > 0).then(|| i - N),
+            (y + 1 < N).then(|| i + N),
+        ]
+        .into_iter()
+        .flatten()
         {
             if !m[j] && !out[j] {
                 out[j] = true;
@@ -123,7 +143,10 @@ fn normals_of(z: &[f64], dom: &[bool]) -> Vec<[f32; 3]> {
 
 /// Mean angular error over `eval` (and over its lit part).
 fn normal_error(n: &[[f32; 3]], truth: &[[f32; 3]], eval: &[bool]) -> f64 {
-    let e: Vec<f64> = (0..N * N).filter(|&i| eval[i]).map(|i| angle(n[i], truth[i])).collect();
+    let e: Vec<f64> = (0..N * N)
+        .filter(|&i| eval[i])
+        .map(|i| angle(n[i], truth[i]))
+        .collect();
     e.iter().sum::<f64>() / e.len() as f64
 }
 
@@ -131,14 +154,24 @@ fn normal_error(n: &[[f32; 3]], truth: &[[f32; 3]], eval: &[bool]) -> f64 {
 fn depth_rmse(z: &[f64], truth: &[f64], eval: &[bool]) -> (f64, f64) {
     let idx: Vec<usize> = (0..N * N).filter(|&i| eval[i]).collect();
     let n = idx.len() as f64;
-    let (mz, mt) = (idx.iter().map(|&i| z[i]).sum::<f64>() / n, idx.iter().map(|&i| truth[i]).sum::<f64>() / n);
+    let (mz, mt) = (
+        idx.iter().map(|&i| z[i]).sum::<f64>() / n,
+        idx.iter().map(|&i| truth[i]).sum::<f64>() / n,
+    );
     let (mut szt, mut szz) = (0.0, 0.0);
     for &i in &idx {
         szt += (z[i] - mz) * (truth[i] - mt);
         szz += (z[i] - mz).powi(2);
     }
     let a = if szz > 0.0 { szt / szz } else { 0.0 };
-    ((idx.iter().map(|&i| (a * (z[i] - mz) + mt - truth[i]).powi(2)).sum::<f64>() / n).sqrt(), a)
+    (
+        (idx.iter()
+            .map(|&i| (a * (z[i] - mz) + mt - truth[i]).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt(),
+        a,
+    )
 }
 
 /// One row per variant: (name, normal error ° at the variant's own scale,
@@ -149,21 +182,39 @@ pub(super) fn mozart_table(side: bool, settings: &Settings) -> Vec<(&'static str
         let s = std::f32::consts::FRAC_1_SQRT_2;
         (pgm("Mozart101_256.pgm"), [s, 0.0, s])
     } else {
-        (npy("mozart_I_light_0_0_1.npy").iter().map(|&v| v as f32).collect(), [0.0, 0.0, 1.0])
+        (
+            npy("mozart_I_light_0_0_1.npy")
+                .iter()
+                .map(|&v| v as f32)
+                .collect(),
+            [0.0, 0.0, 1.0],
+        )
     };
     let mask = bust_mask(&depth);
     // Evaluate on the bust without its filled holes, eroded by 1 px.
     let eval: Vec<bool> = (0..N * N)
         .map(|i| {
             let (x, yy) = (i % N, i / N);
-            x > 0 && yy > 0 && x + 1 < N && yy + 1 < N && [i, i - 1, i + 1, i - N, i + N].iter().all(|&j| mask[j] && depth[j] > 0.0)
+            x > 0
+                && yy > 0
+                && x + 1 < N
+                && yy + 1 < N
+                && [i, i - 1, i + 1, i - N, i + N]
+                    .iter()
+                    .all(|&j| mask[j] && depth[j] > 0.0)
         })
         .collect();
     let truth = normals_of(&depth, &mask);
-    let labels = Labels::from_raster(Raster::from_vec(N, N, mask.iter().map(|&m| u32::from(m)).collect()).unwrap());
+    let labels = Labels::from_raster(
+        Raster::from_vec(N, N, mask.iter().map(|&m| u32::from(m)).collect()).unwrap(),
+    );
     let yr = Raster::from_vec(N, N, y).unwrap();
     let zr = z_rough_of(&labels);
-    let jobs = vec![Job { label: 1, shape: Shape::Convex, marks: vec![] }];
+    let jobs = vec![Job {
+        label: 1,
+        shape: Shape::Convex,
+        marks: vec![],
+    }];
     let (_, nmain, rep) = sfs(&yr, &labels, light, &zr, &jobs, settings, &|_| Ok(())).unwrap();
     let r = &rep.segments[0].1;
     // Raw heights in pixels on the full grid.
@@ -175,10 +226,22 @@ pub(super) fn mozart_table(side: bool, settings: &Settings) -> Vec<(&'static str
         }
     }
     // Z_rough in pixels as the solver starts from it (× inscribed radius).
-    let z0: Vec<f64> = zr.data().iter().map(|&v| f64::from(v) * f64::from(r.radius)).collect();
-    let blend: Vec<f64> = z0.iter().zip(&zmain).map(|(a, b)| 0.5 * a + 0.5 * b).collect();
+    let z0: Vec<f64> = zr
+        .data()
+        .iter()
+        .map(|&v| f64::from(v) * f64::from(r.radius))
+        .collect();
+    let blend: Vec<f64> = z0
+        .iter()
+        .zip(&zmain)
+        .map(|(a, b)| 0.5 * a + 0.5 * b)
+        .collect();
     let mut rows = vec![];
-    for (name, z) in [("Z_rough", &z0), ("Z_main (heights)", &zmain), ("blend ½ Z_rough + ½ Z_main", &blend)] {
+    for (name, z) in [
+        ("Z_rough", &z0),
+        ("Z_main (heights)", &zmain),
+        ("blend ½ Z_rough + ½ Z_main", &blend),
+    ] {
         let (rmse, a) = depth_rmse(z, &depth, &eval);
         let fitted: Vec<f64> = z.iter().map(|v| a * v).collect();
         rows.push((
@@ -190,10 +253,21 @@ pub(super) fn mozart_table(side: bool, settings: &Settings) -> Vec<(&'static str
     }
     let e = normal_error(nmain.data(), &truth, &eval);
     rows.push(("Z_main (solved normals)", e, e, f64::NAN));
-    let lv: Vec<String> = r.levels.iter().map(|l| format!("{}x{}:{}", l.size.0, l.size.1, l.iterations)).collect();
-    eprintln!("Mozart {} {:?}: levels {}", if side { "(1,0,1) Mozart101" } else { "(0,0,1)" }, settings.mode, lv.join(" → "));
+    let lv: Vec<String> = r
+        .levels
+        .iter()
+        .map(|l| format!("{}x{}:{}", l.size.0, l.size.1, l.iterations))
+        .collect();
+    eprintln!(
+        "Mozart {} {:?}: levels {}",
+        if side { "(1,0,1) Mozart101" } else { "(0,0,1)" },
+        settings.mode,
+        lv.join(" → ")
+    );
     for (name, e, ef, d) in &rows {
-        eprintln!("  {name:<28} normal error {e:6.2}° (of the fitted heights {ef:6.2}°)  depth RMSE (affine fit) {d:6.2} px");
+        eprintln!(
+            "  {name:<28} normal error {e:6.2}° (of the fitted heights {ef:6.2}°)  depth RMSE (affine fit) {d:6.2} px"
+        );
     }
     rows
 }
@@ -202,14 +276,24 @@ fn check(rows: &[(&str, f64, f64, f64)]) {
     // Against Z_rough at its best scale (the fit) and at the scale the solver starts from.
     let rough = rows[0].1.min(rows[0].2);
     let main = rows[3].1;
-    assert!(main < rough, "Z_main's normals ({main:.2}°) do not beat Z_rough's ({rough:.2}°)");
-    assert!(rows[1].1 < rough, "the normals of Z_main's heights ({:.2}°) do not beat Z_rough's ({rough:.2}°)", rows[1].1);
+    assert!(
+        main < rough,
+        "Z_main's normals ({main:.2}°) do not beat Z_rough's ({rough:.2}°)"
+    );
+    assert!(
+        rows[1].1 < rough,
+        "the normals of Z_main's heights ({:.2}°) do not beat Z_rough's ({rough:.2}°)",
+        rows[1].1
+    );
 }
 
 /// Budget-limited so that it runs in seconds in debug: 100 outer iterations per level.
 #[test]
 fn mozart_z_main_beats_z_rough_on_normals() {
-    let s = Settings { max_iterations: 100, ..Settings::default() };
+    let s = Settings {
+        max_iterations: 100,
+        ..Settings::default()
+    };
     check(&mozart_table(false, &s));
     check(&mozart_table(true, &s));
 }
@@ -219,6 +303,12 @@ fn mozart_z_main_beats_z_rough_on_normals() {
 fn mozart_table_converged() {
     for side in [false, true] {
         check(&mozart_table(side, &Settings::default()));
-        mozart_table(side, &Settings { mode: Mode::Paper, ..Settings::default() });
+        mozart_table(
+            side,
+            &Settings {
+                mode: Mode::Paper,
+                ..Settings::default()
+            },
+        );
     }
 }

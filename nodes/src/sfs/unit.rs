@@ -102,7 +102,11 @@ fn row_update(
             mu += phi / dphi.max(1e-30);
         }
         let k = (b[0] * light[0] + b[1] * light[1] + b[2] * light[2]) / (s2 + mu);
-        let v = [b[0] - light[0] * k, b[1] - light[1] * k, b[2] - light[2] * k];
+        let v = [
+            b[0] - light[0] * k,
+            b[1] - light[1] * k,
+            b[2] - light[2] * k,
+        ];
         let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
         let r = if n2 > 0.0 { 1.0 / n2.sqrt() } else { 0.0 };
         [v[0] * r, v[1] * r, v[2] * r]
@@ -215,7 +219,17 @@ pub fn sweep(p: &UnitProblem, st: &mut UnitState) {
                     [&zeros[..]; 3]
                 };
                 let t = shift(c, y);
-                row_update([rx, ry, rz], same, up, down, p.i.row(c, y), t, p.light, p.lambda, p.omega);
+                row_update(
+                    [rx, ry, rz],
+                    same,
+                    up,
+                    down,
+                    p.i.row(c, y),
+                    t,
+                    p.light,
+                    p.lambda,
+                    p.omega,
+                );
                 // Padding entries (x ≥ w) stay 0.
                 if hw > 0 && super::split::x_of(c, y, hw - 1) >= w {
                     rx[hw - 1] = 0.0;
@@ -402,13 +416,19 @@ mod tests {
             let mut p = problem(w, h, &shading, l, 0.5);
             p.omega = omega;
             let (st, k, e) = solve_to(&p, target, 200, 1);
-            assert!(st.n.iter().all(|c| c.c.iter().flatten().all(|v| v.is_finite())));
+            assert!(
+                st.n.iter()
+                    .all(|c| c.c.iter().flatten().all(|v| v.is_finite()))
+            );
             (k, e)
         };
         let p = problem(w, h, &shading, l, 0.5);
         let (_, _, target) = solve_to(&p, 0.0, 40, 40);
         let (plain, _) = sweeps_to(1.0, target);
         let (over, e) = sweeps_to(1.7, target);
-        assert!(e <= target && 4 * over < 3 * plain, "ω 1.7: {over} sweeps, ω 1: {plain}");
+        assert!(
+            e <= target && 4 * over < 3 * plain,
+            "ω 1.7: {over} sweeps, ω 1: {plain}"
+        );
     }
 }
