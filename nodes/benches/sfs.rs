@@ -191,22 +191,20 @@ fn bench_race(c: &mut Criterion) {
         p.omega = omega();
         if let Ok(path) = std::env::var("SFS_BENCH_SHADE_DUMP") {
             // Compare with `make_scene(W, H)["shade"]` written as raw little-endian f32.
-            if let Ok(bytes) = std::fs::read(&path) {
-                if bytes.len() == 4 * w * h {
-                    let (mut maxd, mut count, mut first) = (0f32, 0usize, None);
-                    for (i, c) in bytes.chunks_exact(4).enumerate() {
-                        let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                        let d = (v - shade[i]).abs();
-                        if d > 0.0 {
-                            count += 1;
-                            first.get_or_insert((i % w, i / w, v, shade[i]));
-                        }
-                        maxd = maxd.max(d);
+            if let Ok(bytes) = std::fs::read(&path)
+                && bytes.len() == 4 * w * h
+            {
+                let (mut maxd, mut count, mut first) = (0f32, 0usize, None);
+                for (i, c) in bytes.chunks_exact(4).enumerate() {
+                    let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    let d = (v - shade[i]).abs();
+                    if d > 0.0 {
+                        count += 1;
+                        first.get_or_insert((i % w, i / w, v, shade[i]));
                     }
-                    eprintln!(
-                        "shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}"
-                    );
+                    maxd = maxd.max(d);
                 }
+                eprintln!("shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}");
             }
         }
         if report() {

@@ -67,9 +67,9 @@ impl Field {
             y: Split::from_fn(w, h, 0.0, |x, yy| y[yy * w + x]),
             flags: Split::from_fn(w, h, 0, |x, yy| {
                 let i = yy * w + x;
-                u8::from(sets.free[i]) * FREE
-                    | u8::from(sets.shadow[i]) * SHADOWED
-                    | u8::from(in_d[i]) * IN_D
+                (u8::from(sets.free[i]) * FREE)
+                    | (u8::from(sets.shadow[i]) * SHADOWED)
+                    | (u8::from(in_d[i]) * IN_D)
             }),
             degree: Split::from_fn(w, h, 0.0, |x, yy| f32::from(sets.degree[yy * w + x])),
         }
@@ -213,7 +213,7 @@ fn update_pixel(mut p: f32, mut q: f32, loc: &Local, wt: &Weights) -> (f32, f32)
         let eps = 1e-9 + 1e-6 * (hpp + hqq);
         let (hpp, hqq) = (hpp + eps, hqq + eps);
         let det = hpp * hqq - hpq * hpq;
-        if !(det > 0.0) {
+        if det.is_nan() || det <= 0.0 {
             break;
         }
         let dp = -(hqq * gp - hpq * gq) / det;

@@ -365,6 +365,7 @@ impl HeightSystem {
     /// Row-major heights: pixels without edges get the mean of their
     /// neighbours with edges, then each component is shifted so its anchors
     /// average 0. Pixels outside the domain are 0.
+    #[allow(clippy::needless_range_loop)] // `i` indexes several row-major arrays at once
     pub fn finish(&self, z: &Split<f32>) -> Vec<f32> {
         let (w, h) = (self.w, self.h);
         let mut out = z.to_row_major();
@@ -524,7 +525,10 @@ pub fn heights_from_normals(
     }
     let d = domain.data();
     let nd = normals.data();
-    let horizontal: Vec<bool> = nd.par_iter().map(|n| !(n[2] > 1e-6)).collect();
+    let horizontal: Vec<bool> = nd
+        .par_iter()
+        .map(|n| n[2].is_nan() || n[2] <= 1e-6)
+        .collect();
     let anchors = HeightSystem::outline_anchors(w, h, d);
     let mut sys = HeightSystem::new(w, h, d, &horizontal, &anchors);
     let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {

@@ -650,12 +650,15 @@ pub fn check_light(l: [f32; 3]) -> Result<[f32; 3], NodeError> {
     if !l.iter().all(|c| c.is_finite()) {
         return Err(bad("which is not finite"));
     }
-    if !(l[2] > 0.0) {
+    if l[2].is_nan() || l[2] <= 0.0 {
         return Err(bad("which does not point towards the viewer"));
     }
     let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
     Ok(l.map(|c| c / n))
 }
+
+/// What [`sfs`] returns: Z_main, the normals and the per-segment results.
+pub type SfsOutput = (Raster<f32>, Raster<[f32; 3]>, Report);
 
 /// Shape from shading on every job's segment; returns Z_main (normalised per
 /// segment, see the module doc), the normals and the per-segment results.
@@ -667,9 +670,9 @@ pub fn sfs(
     jobs: &[Job],
     settings: &Settings,
     progress: &(dyn Fn(f32) -> Result<(), NodeError> + Sync),
-) -> Result<(Raster<f32>, Raster<[f32; 3]>, Report), NodeError> {
+) -> Result<SfsOutput, NodeError> {
     let light = check_light(light)?;
-    if !(settings.lambda > 0.0) || !settings.lambda.is_finite() {
+    if settings.lambda.is_nan() || settings.lambda <= 0.0 || !settings.lambda.is_finite() {
         return Err(param_error(
             "lambda",
             format!(
@@ -982,7 +985,7 @@ impl Node for Sfs {
             tolerance_deg: params.float("tolerance_deg")?,
             max_levels: Settings::default().max_levels,
         };
-        if !(settings.lambda > 0.0) {
+        if settings.lambda.is_nan() || settings.lambda <= 0.0 {
             return Err(param_error(
                 "lambda",
                 format!(

@@ -128,6 +128,7 @@ pub fn energy(field: &Field, n: &Split<[f32; 3]>, lambda: f32, light: [f32; 3]) 
 /// SOR to convergence: stops when the mean change over D in one sweep is
 /// below `tol_deg` (degrees, as a chord) or after `max_sweeps`. Returns the
 /// sweeps run and the last mean change.
+#[allow(clippy::too_many_arguments)]
 pub fn solve(
     field: &Field,
     n: &mut Split<[f32; 3]>,
