@@ -68,7 +68,6 @@ pub const OUTSIDE: u8 = 255;
 impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
-        #[allow(clippy::type_complexity)]
         let rows: Vec<(Vec<u8>, Vec<(u32, [u32; 8])>)> = (0..h)
             .into_par_iter()
             .with_min_len(64)
