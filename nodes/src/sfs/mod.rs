@@ -413,13 +413,8 @@ pub fn solve_segment(
             settings.tolerance_deg,
             max,
             in_d,
-            |s| {
-                if s % 16 == 0 {
-                    check(s as f32 / max as f32 * 0.9)
-                } else {
-                    Ok(())
-                }
-            },
+            // Progress (and cancellation) before every sweep.
+            |s| check(s as f32 / max as f32 * 0.9),
         )?;
         let e_paper = paper::energy(&prep.field, &n, lam, light);
         // Normalise, then Eq. 16 from Z_rough.
@@ -535,13 +530,8 @@ pub fn solve_segment(
             settings.tolerance_deg,
             max,
             lev.count(),
-            |k| {
-                if k % 8 == 0 {
-                    check(base + (k as f32 / max as f32) / nl as f32)
-                } else {
-                    Ok(())
-                }
-            },
+            // Progress (and cancellation) before every outer iteration.
+            |k| check(base + (k as f32 / max as f32) / nl as f32),
         )?;
         stats.push(LevelStats {
             size: (w, h),

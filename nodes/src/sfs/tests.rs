@@ -623,3 +623,45 @@ fn warm_started_height_solves_do_not_drift_on_an_inconsistent_right_hand_side() 
         assert!(zmax.is_finite() && zmax < 1e4, "solve {k}: max |z| {zmax}");
     }
 }
+
+#[test]
+fn progress_runs_every_iteration_and_cancelling_mid_solve_stops_at_once() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let c = small_sphere();
+    let zr = z_rough_of(&c.labels);
+    let jobs = vec![Job {
+        label: 1,
+        shape: Shape::Convex,
+        marks: vec![],
+    }];
+    for mode in [Mode::Coupled, Mode::Paper] {
+        let s = Settings {
+            mode,
+            ..Settings::default()
+        };
+        let calls = AtomicUsize::new(0);
+        let count = |_: f32| {
+            calls.fetch_add(1, Ordering::Relaxed);
+            Ok(())
+        };
+        let (_, _, rep) = sfs(&c.y, &c.labels, c.light, &zr, &jobs, &s, &count).unwrap();
+        let iterations: usize = rep.segments[0].1.levels.iter().map(|l| l.iterations).sum();
+        assert!(
+            calls.load(Ordering::Relaxed) >= iterations,
+            "{mode:?}: {} calls, {iterations} iterations",
+            calls.load(Ordering::Relaxed)
+        );
+        // Cancel at the 5th call: the solve returns at once.
+        let calls = AtomicUsize::new(0);
+        let cancel_at_5 = |_: f32| {
+            if calls.fetch_add(1, Ordering::Relaxed) + 1 >= 5 {
+                Err(NodeError::Cancelled)
+            } else {
+                Ok(())
+            }
+        };
+        let e = sfs(&c.y, &c.labels, c.light, &zr, &jobs, &s, &cancel_at_5).unwrap_err();
+        assert!(matches!(e, NodeError::Cancelled), "{e:?}");
+        assert_eq!(calls.load(Ordering::Relaxed), 5, "{mode:?}");
+    }
+}
