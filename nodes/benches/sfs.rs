@@ -191,22 +191,20 @@ fn bench_race(c: &mut Criterion) {
         p.omega = omega();
         if let Ok(path) = std::env::var("SFS_BENCH_SHADE_DUMP") {
             // Compare with `make_scene(W, H)["shade"]` written as raw little-endian f32.
-            if let Ok(bytes) = std::fs::read(&path) {
-                if bytes.len() == 4 * w * h {
-                    let (mut maxd, mut count, mut first) = (0f32, 0usize, None);
-                    for (i, c) in bytes.chunks_exact(4).enumerate() {
-                        let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                        let d = (v - shade[i]).abs();
-                        if d > 0.0 {
-                            count += 1;
-                            first.get_or_insert((i % w, i / w, v, shade[i]));
-                        }
-                        maxd = maxd.max(d);
+            if let Ok(bytes) = std::fs::read(&path)
+                && bytes.len() == 4 * w * h
+            {
+                let (mut maxd, mut count, mut first) = (0f32, 0usize, None);
+                for (i, c) in bytes.chunks_exact(4).enumerate() {
+                    let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    let d = (v - shade[i]).abs();
+                    if d > 0.0 {
+                        count += 1;
+                        first.get_or_insert((i % w, i / w, v, shade[i]));
                     }
-                    eprintln!(
-                        "shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}"
-                    );
+                    maxd = maxd.max(d);
                 }
+                eprintln!("shade vs {path}: {count} pixels differ, max {maxd:e}, first {first:?}");
             }
         }
         if report() {
@@ -283,6 +281,37 @@ fn bench_heights(c: &mut Criterion) {
                 "heights {name}: {rep:?} in {:.3} s",
                 t0.elapsed().as_secs_f64()
             );
+            // Where the time goes.
+            use rilievo_nodes::sfs::heights::{HeightSystem, arcs_of_normal};
+            use rilievo_nodes::sfs::split::Split;
+            let t = std::time::Instant::now();
+            let d = mask.data();
+            let anchors = HeightSystem::outline_anchors(w, h, d);
+            let none = vec![false; w * h];
+            let t_anchor = t.elapsed().as_secs_f64();
+            let mut sys = HeightSystem::new(w, h, d, &none, &anchors);
+            let t_new = t.elapsed().as_secs_f64();
+            let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {
+                arcs_of_normal(*normals.at(x, y))
+            });
+            let mut b = Split::filled(w, h, 0f32);
+            sys.rhs_into(&arcs, &mut b);
+            let t_rhs = t.elapsed().as_secs_f64();
+            let mut z = Split::filled(w, h, 0f32);
+            let r = sys
+                .solve(&b, &mut z, 1e-5, 200, |_| Ok::<(), ()>(()))
+                .unwrap();
+            let t_solve = t.elapsed().as_secs_f64();
+            let _ = sys.finish(&z);
+            let t_fin = t.elapsed().as_secs_f64();
+            eprintln!(
+                "  anchors {t_anchor:.3} s, system {:.3} s, arcs+rhs {:.3} s, solve {:.3} s ({} it), finish {:.3} s",
+                t_new - t_anchor,
+                t_rhs - t_new,
+                t_solve - t_rhs,
+                r.iterations,
+                t_fin - t_solve
+            );
         }
         g.bench_function(format!("masked/{name}"), |b| {
             b.iter(|| heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap())
@@ -320,6 +349,39 @@ fn bench_preview(c: &mut Criterion) {
         })
         .collect();
     if report() {
+        // Budgets: time and mean angle to the converged normals over the objects.
+        let (_, n_ref, _) = sfs(
+            &y,
+            &labels,
+            light,
+            &zr,
+            &jobs,
+            &Settings::default(),
+            &|_| Ok(()),
+        )
+        .unwrap();
+        for (tol, cap) in [(0.01, 3000), (0.05, 3000), (1e-3, 30), (1e-3, 10)] {
+            let s = Settings {
+                tolerance_deg: tol,
+                max_iterations: cap,
+                ..Settings::default()
+            };
+            let t0 = std::time::Instant::now();
+            let (_, n, _) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            let (mut sum, mut k) = (0f64, 0usize);
+            for (i, (&a, &b)) in n.data().iter().zip(n_ref.data()).enumerate() {
+                if jobs.iter().any(|j| j.label == labels.raster.data()[i]) {
+                    let d = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0);
+                    sum += d.acos().to_degrees();
+                    k += 1;
+                }
+            }
+            eprintln!(
+                "preview budget tol {tol}° cap {cap}: {dt:.3} s, mean angle to converged {:.2}°",
+                sum / k.max(1) as f64
+            );
+        }
         for lambda in [2.25, 4.0] {
             let s = Settings {
                 lambda,

@@ -33,6 +33,19 @@
 //! the stats. `normals` are the solved unit normals (paper frame), `(0, 0, 1)`
 //! outside the solved segments. Segments that touch the image border are
 //! solved too: their border pixels are not silhouette and stay free.
+//!
+//! **Bad input** (each tested): a light that is not finite or has `lz ≤ 0`
+//! and `λ ≤ 0` are errors naming the port or parameter. A job whose label has
+//! no pixel is skipped (Z_main 0, no entry in the report). A one-pixel
+//! segment is its own outline: Z_main 0 there. An all-white segment is
+//! `N = L` inside (Eq. 14) with the silhouette condition on the outline; an
+//! all-black one is attached shadow everywhere (only the smoothness and
+//! silhouette terms act). Every output is finite and inside its range.
+//!
+//! **Cost.** The default mode runs to convergence (mean normal change below
+//! `tolerance_deg` per outer iteration): seconds for a 200 px segment, tens
+//! of seconds for the four objects of a 1368×912 preview; a larger
+//! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
 
 pub mod coupled;
 pub mod heights;
@@ -400,13 +413,8 @@ pub fn solve_segment(
             settings.tolerance_deg,
             max,
             in_d,
-            |s| {
-                if s % 16 == 0 {
-                    check(s as f32 / max as f32 * 0.9)
-                } else {
-                    Ok(())
-                }
-            },
+            // Progress (and cancellation) before every sweep.
+            |s| check(s as f32 / max as f32 * 0.9),
         )?;
         let e_paper = paper::energy(&prep.field, &n, lam, light);
         // Normalise, then Eq. 16 from Z_rough.
@@ -522,13 +530,8 @@ pub fn solve_segment(
             settings.tolerance_deg,
             max,
             lev.count(),
-            |k| {
-                if k % 8 == 0 {
-                    check(base + (k as f32 / max as f32) / nl as f32)
-                } else {
-                    Ok(())
-                }
-            },
+            // Progress (and cancellation) before every outer iteration.
+            |k| check(base + (k as f32 / max as f32) / nl as f32),
         )?;
         stats.push(LevelStats {
             size: (w, h),
@@ -637,12 +640,15 @@ pub fn check_light(l: [f32; 3]) -> Result<[f32; 3], NodeError> {
     if !l.iter().all(|c| c.is_finite()) {
         return Err(bad("which is not finite"));
     }
-    if !(l[2] > 0.0) {
+    if l[2].is_nan() || l[2] <= 0.0 {
         return Err(bad("which does not point towards the viewer"));
     }
     let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
     Ok(l.map(|c| c / n))
 }
+
+/// What [`sfs`] returns: Z_main, the normals and the per-segment results.
+pub type SfsOutput = (Raster<f32>, Raster<[f32; 3]>, Report);
 
 /// Shape from shading on every job's segment; returns Z_main (normalised per
 /// segment, see the module doc), the normals and the per-segment results.
@@ -654,9 +660,9 @@ pub fn sfs(
     jobs: &[Job],
     settings: &Settings,
     progress: &(dyn Fn(f32) -> Result<(), NodeError> + Sync),
-) -> Result<(Raster<f32>, Raster<[f32; 3]>, Report), NodeError> {
+) -> Result<SfsOutput, NodeError> {
     let light = check_light(light)?;
-    if !(settings.lambda > 0.0) || !settings.lambda.is_finite() {
+    if settings.lambda.is_nan() || settings.lambda <= 0.0 || !settings.lambda.is_finite() {
         return Err(param_error(
             "lambda",
             format!(
@@ -991,7 +997,7 @@ impl Node for Sfs {
             tolerance_deg: params.float("tolerance_deg")?,
             max_levels: Settings::default().max_levels,
         };
-        if !(settings.lambda > 0.0) {
+        if settings.lambda.is_nan() || settings.lambda <= 0.0 {
             return Err(param_error(
                 "lambda",
                 format!(
