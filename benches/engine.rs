@@ -2,6 +2,10 @@
 //! (target: under 1 ms), and a run after one parameter change.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+/// The binary's allocator (`src/main.rs`).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 

@@ -7,6 +7,8 @@
 //! issue's numbers). Run back to back with the peer: `scripts/bench-peers.sh stl`.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};

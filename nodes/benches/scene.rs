@@ -4,6 +4,8 @@
 //! included. Target: under 2 s at 20 MP.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::classify_planes::{ClassifyInput, classify_planes};
 use rilievo_nodes::lab_lightness::lab_lightness;

@@ -3,6 +3,8 @@
 //! and `snap_outline` of a 12-vertex polygon around the largest object.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::auto_segment::{AutoSegmentParams, auto_segment};
 use rilievo_nodes::lab_lightness::lab_lightness;

@@ -20,6 +20,8 @@
 //! the race's over-relaxation.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::sfs::heights::{HeightsOptions, heights_from_normals};
 use rilievo_nodes::sfs::unit::{self, UnitState};

@@ -3,6 +3,8 @@
 //! same run (`scripts/bench-peers.sh`).
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::lab_lightness::lab_lightness;
 use rilievo_nodes::value::RgbImage;

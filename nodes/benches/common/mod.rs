@@ -1,6 +1,11 @@
 //! Inputs shared by the benches: the peers' scene layout and a textured gray.
 #![allow(dead_code)]
 
+/// The binary's allocator (`src/main.rs`), so that benches measure what
+/// the product runs.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use rilievo_nodes::Raster;
 use rilievo_nodes::value::Labels;
 
