@@ -112,16 +112,39 @@ fn borders(labels: &Raster<u32>, z: &Raster<f32>) -> BTreeMap<(u32, u32), Border
         .into_par_iter()
         .chunks(64)
         .map(|rows| {
-            let mut m: BTreeMap<(u32, u32), Border> = BTreeMap::new();
+            // Borders come in runs of the same pair: a small cache of the
+            // last pairs seen saves most of the map lookups.
+            let mut index: BTreeMap<(u32, u32), usize> = BTreeMap::new();
+            let mut items: Vec<((u32, u32), Border)> = Vec::new();
+            let mut recent: [((u32, u32), usize); 4] = [((0, 0), usize::MAX); 4];
             let mut add = |k: u32, j: u32, zk: f32, zj: f32| {
                 if k == 0 || j == 0 || k == j {
                     return;
                 }
                 for (a, b, za, zb) in [(k, j, zk, zj), (j, k, zj, zk)] {
-                    let e = m.entry((a, b)).or_insert(Border {
-                        diffs: Vec::new(),
-                        min_j: f32::INFINITY,
-                    });
+                    let key = (a, b);
+                    let i = match recent
+                        .iter()
+                        .find(|(rk, ri)| *rk == key && *ri != usize::MAX)
+                    {
+                        Some(&(_, i)) => i,
+                        None => {
+                            let i = *index.entry(key).or_insert_with(|| {
+                                items.push((
+                                    key,
+                                    Border {
+                                        diffs: Vec::new(),
+                                        min_j: f32::INFINITY,
+                                    },
+                                ));
+                                items.len() - 1
+                            });
+                            recent.rotate_right(1);
+                            recent[0] = (key, i);
+                            i
+                        }
+                    };
+                    let e = &mut items[i].1;
                     e.diffs.push(zb - za);
                     e.min_j = e.min_j.min(zb);
                 }
@@ -129,19 +152,19 @@ fn borders(labels: &Raster<u32>, z: &Raster<f32>) -> BTreeMap<(u32, u32), Border
             for y in rows {
                 let l0 = labels.row(y);
                 let z0 = z.row(y);
+                let next = (y + 1 < h).then(|| (labels.row(y + 1), z.row(y + 1)));
                 for x in 0..w {
                     if x + 1 < w && l0[x] != l0[x + 1] {
                         add(l0[x], l0[x + 1], z0[x], z0[x + 1]);
                     }
-                    if y + 1 < h {
-                        let (l1, z1) = (labels.row(y + 1), z.row(y + 1));
-                        if l0[x] != l1[x] {
-                            add(l0[x], l1[x], z0[x], z1[x]);
-                        }
+                    if let Some((l1, z1)) = next
+                        && l0[x] != l1[x]
+                    {
+                        add(l0[x], l1[x], z0[x], z1[x]);
                     }
                 }
             }
-            m
+            items.into_iter().collect::<BTreeMap<_, _>>()
         })
         .collect();
     // Merge in chunk order: deterministic whatever the thread count.
@@ -199,30 +222,41 @@ pub fn apply_ordering(
     for (&k, &(c, _)) in &caps {
         cap_of[k as usize] = c;
     }
-    let per_row: Vec<BTreeMap<u32, (usize, f32)>> = out
+    // Per label: pixels lowered and the largest amount (a count and a max,
+    // so the reduction order does not matter).
+    let n_caps = cap_of.len();
+    let totals: Vec<(usize, f32)> = out
         .par_rows_mut()
-        .map(|(y, dst)| {
-            let mut m: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
-            for (v, &l) in dst.iter_mut().zip(labels.row(y)) {
-                let cap = cap_of.get(l as usize).copied().unwrap_or(f32::INFINITY);
-                if *v > cap {
-                    let e = m.entry(l).or_insert((0, 0.0));
-                    e.0 += 1;
-                    e.1 = e.1.max(*v - cap);
-                    *v = cap;
+        .fold(
+            || vec![(0usize, 0f32); n_caps],
+            |mut acc, (y, dst)| {
+                for (v, &l) in dst.iter_mut().zip(labels.row(y)) {
+                    let li = l as usize;
+                    if li < n_caps && *v > cap_of[li] {
+                        let e = &mut acc[li];
+                        e.0 += 1;
+                        e.1 = e.1.max(*v - cap_of[li]);
+                        *v = cap_of[li];
+                    }
                 }
-            }
-            m
-        })
-        .collect();
-    let mut totals: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
-    for m in per_row {
-        for (l, (n, e)) in m {
-            let t = totals.entry(l).or_insert((0, 0.0));
-            t.0 += n;
-            t.1 = t.1.max(e);
-        }
-    }
+                acc
+            },
+        )
+        .reduce(
+            || vec![(0usize, 0f32); n_caps],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    x.0 += y.0;
+                    x.1 = x.1.max(y.1);
+                }
+                a
+            },
+        );
+    let totals = totals
+        .into_iter()
+        .enumerate()
+        .filter(|(_, (n, _))| *n > 0)
+        .map(|(l, t)| (l as u32, t));
     for (l, (n, e)) in totals {
         let (cap, by) = caps[&l];
         clamps.push(Clamp {
