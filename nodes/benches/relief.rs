@@ -13,10 +13,11 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::{noise_gray, peer_labels};
+use common::noise_gray;
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::Raster;
 use rilievo_nodes::blend::{apply_ordering, blend_heights, weights};
+use rilievo_nodes::testing::peer_scene_labels as peer_labels;
 
 fn bench_blend(c: &mut Criterion) {
     let mut g = c.benchmark_group("blend");

@@ -6,11 +6,12 @@
 
 mod common;
 
-use common::{noise_gray, peer_labels};
+use common::noise_gray;
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::albedo::{normalise, segment_percentiles};
 use rilievo_nodes::detail::prewitt_magnitude;
 use rilievo_nodes::inflate::{Method, z_rough, z_rough_iterations};
+use rilievo_nodes::testing::peer_scene_labels as peer_labels;
 use rilievo_nodes::{CancelToken, EvalCtx, Limits};
 
 const SIZES: &[(&str, usize, usize)] = &[("1MP", 1024, 1024), ("20MP", 5472, 3648)];

@@ -138,3 +138,43 @@ pub fn eval_tiny(node: &dyn Node) -> Result<Outputs, NodeError> {
         &ctx,
     )
 }
+
+/// The label map of the peers' synthetic scene (`shared/peers/peer_pipeline.py`), in units
+/// of the image height: sky, perspective floor tiles, a cylinder and three overlapping
+/// spheres (about 150 segments); the input of the per-segment benches and of tests that
+/// compare with the peers.
+pub fn peer_scene_labels(w: usize, h: usize) -> Labels {
+    let s = h as f64;
+    let xc = 0.5 * w as f64 / s;
+    Labels::from_raster(Raster::from_fn(w, h, |x, y| {
+        let (u, v) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
+        let mut l = if v < 0.42 {
+            1
+        } else {
+            let d = 0.5 / (v - 0.42).max(1e-6);
+            let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
+            let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
+            if iz >= 15 {
+                2
+            } else {
+                (3 + iz * 24 + ix + 12) as u32
+            }
+        };
+        if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
+            l = 400;
+        }
+        for (i, (sx, sy, r)) in [
+            (-0.40, 0.63, 0.19),
+            (-0.12, 0.74, 0.13),
+            (0.12, 0.46, 0.085),
+        ]
+        .iter()
+        .enumerate()
+        {
+            if (u - xc - sx).hypot(v - sy) < *r {
+                l = 401 + i as u32;
+            }
+        }
+        l
+    }))
+}

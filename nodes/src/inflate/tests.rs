@@ -203,49 +203,15 @@ fn preview_vs_full(arm: f64, tol: f64) {
     }
 }
 
-fn peer_like_scene(w: usize, h: usize) -> Labels {
-    // Floor tiles in perspective, a cylinder and three overlapping disks, as
-    // in the reference's scene generator (shared/peers/peer_pipeline.py).
-    let s = h as f64;
-    let xc = 0.5 * w as f64 / s;
-    Labels::from_raster(Raster::from_fn(w, h, |x, y| {
-        let (u, v) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
-        let mut l = if v < 0.42 {
-            1
-        } else {
-            let d = 0.5 / (v - 0.42).max(1e-6);
-            let iz = (d / 0.5).floor().clamp(0.0, 15.0) as i64;
-            let ix = ((u - xc) * d / 0.5).floor().clamp(-12.0, 11.0) as i64;
-            if iz >= 15 {
-                2
-            } else {
-                (3 + iz * 24 + ix + 12) as u32
-            }
-        };
-        if (u - xc - 0.42).abs() < 0.11 && v > 0.22 && v < 0.8 {
-            l = 400;
-        }
-        for (i, (sx, sy, r)) in [
-            (-0.40, 0.63, 0.19),
-            (-0.12, 0.74, 0.13),
-            (0.12, 0.46, 0.085),
-        ]
-        .iter()
-        .enumerate()
-        {
-            if (u - xc - sx).hypot(v - sy) < *r {
-                l = 401 + i as u32;
-            }
-        }
-        l
-    }))
-}
-
 #[test]
 fn fast_matches_the_literal_iteration() {
     let cases = [
         ("scene", scene(320, 240), [100usize, 600, 3000]),
-        ("peer scene", peer_like_scene(400, 300), [200, 800, 2000]),
+        (
+            "peer scene",
+            crate::testing::peer_scene_labels(400, 300),
+            [200, 800, 2000],
+        ),
         ("disk", disk(150, 75.0, 75.0, 60.0), [60, 500, 4000]),
     ];
     for (name, labels, ns) in cases {
@@ -316,7 +282,7 @@ fn tiny_thin_and_border_segments_give_finite_documented_results() {
 
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
-    let labels = peer_like_scene(200, 150);
+    let labels = crate::testing::peer_scene_labels(200, 150);
     let run = |threads| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
