@@ -116,17 +116,15 @@ fn borders(labels: &Raster<u32>, z: &Raster<f32>) -> BTreeMap<(u32, u32), Border
             // last pairs seen saves most of the map lookups.
             let mut index: BTreeMap<(u32, u32), usize> = BTreeMap::new();
             let mut items: Vec<((u32, u32), Border)> = Vec::new();
-            let mut recent: [((u32, u32), usize); 4] = [((0, 0), usize::MAX); 4];
+            // Label 0 never forms a pair, so (0, 0) marks an empty slot.
+            let mut recent: [((u32, u32), usize); 4] = [((0, 0), 0); 4];
             let mut add = |k: u32, j: u32, zk: f32, zj: f32| {
                 if k == 0 || j == 0 || k == j {
                     return;
                 }
                 for (a, b, za, zb) in [(k, j, zk, zj), (j, k, zj, zk)] {
                     let key = (a, b);
-                    let i = match recent
-                        .iter()
-                        .find(|(rk, ri)| *rk == key && *ri != usize::MAX)
-                    {
+                    let i = match recent.iter().find(|(rk, _)| *rk == key) {
                         Some(&(_, i)) => i,
                         None => {
                             let i = *index.entry(key).or_insert_with(|| {
