@@ -29,6 +29,17 @@ fn bench_albedo(c: &mut Criterion) {
                 normalise(&gray, &labels, &rho)
             })
         });
+        // The two halves apart, to see where the time goes.
+        g.bench_function(format!("percentiles_only/{name}"), |b| {
+            b.iter(|| segment_percentiles(&gray, &labels, 95.0))
+        });
+        let rho: Vec<f64> = segment_percentiles(&gray, &labels, 95.0)
+            .iter()
+            .map(|v| v.unwrap_or(1.0))
+            .collect();
+        g.bench_function(format!("normalise_only/{name}"), |b| {
+            b.iter(|| normalise(&gray, &labels, &rho))
+        });
     }
     g.finish();
 }

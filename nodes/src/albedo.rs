@@ -9,13 +9,15 @@
 //!
 //! The percentile is exact, with numpy's default ("linear") definition:
 //! position `p/100·(n−1)` in the sorted values, interpolated between its two
-//! neighbours. It is found without sorting: one pass builds a histogram per
-//! segment over `⌊v·bins⌋` (clamped — a monotone map of the value, so it
-//! says which bin holds each rank whatever the distribution), a second
-//! gathers only the exact values of the one or two bins that hold the two
-//! wanted ranks, and a selection (`select_nth_unstable`) there finishes the
-//! job. Both passes are parallel with integer
-//! reductions, so the result does not depend on the thread count.
+//! neighbours. It is found without sorting ([`segment_percentiles`]): a
+//! histogram of every eighth row brackets each segment's wanted ranks, one
+//! pass over all pixels counts the values below the bracket and gathers the
+//! few inside it, and a selection (`select_nth_unstable`) there finishes the
+//! job; a segment the sample misled is redone from all its values. Labels
+//! come in runs along a row, so each run is a vectorised loop with one
+//! segment's bounds (the normalisation too). Every reduction is an integer
+//! count or a set of values, so the result does not depend on the thread
+//! count.
 
 use std::sync::Arc;
 
@@ -58,22 +60,6 @@ fn unkey(k: u32) -> f32 {
     })
 }
 
-/// Where the wanted ranks of one segment fall.
-#[derive(Clone, Copy, Debug, Default)]
-struct Want {
-    /// Pixels in the segment.
-    count: u32,
-    /// Ranks (0-based, ascending) of the two values to interpolate.
-    k0: u32,
-    k1: u32,
-    /// Bins holding them, and the number of values in lower bins.
-    bin0: u32,
-    bin1: u32,
-    below: u32,
-    /// Values in bins `bin0..=bin1`.
-    gathered: u32,
-}
-
 /// The histogram bin of a gray value: `⌊v·bins⌋` clamped to the bins — a
 /// monotone map, so the ranks of the sorted values fall in known bins.
 #[inline(always)]
@@ -82,38 +68,32 @@ fn bin(v: f32, bins: usize) -> usize {
     ((v * bins as f32) as i64).clamp(0, bins as i64 - 1) as usize
 }
 
-/// The exact `percentile` (0–100, numpy's linear definition) of the gray
-/// values of every segment: entry `i` is for `labels.segments[i]`, `None`
-/// for a segment without pixels.
-pub fn segment_percentiles(
-    gray: &Raster<f32>,
-    labels: &Labels,
-    percentile: f64,
-) -> Vec<Option<f64>> {
-    let dense = segments::dense(labels);
-    let g = gray.data();
-    let n_idx = dense.count;
-    let bins = (HIST_BUDGET / n_idx).clamp(64, 4096);
+/// Rows of the sample that brackets the wanted ranks: every `SAMPLE_STRIDE`-th.
+const SAMPLE_STRIDE: usize = 8;
 
-    // Pass 1: a histogram per segment. Runs of pixels in the same slot are
-    // counted in a register (smooth images have long runs).
-    let hist = g
-        .par_chunks(CHUNK)
-        .zip(dense.pixels.par_chunks(CHUNK))
-        .with_min_len(4)
+/// The histogram of every segment over the rows `y % stride == 0`, `bins`
+/// bins per dense index. Runs of pixels in the same slot are counted in a
+/// register (smooth images have long runs).
+fn histograms(g: &[f32], dense: &Dense, w: usize, stride: usize, bins: usize) -> Vec<u32> {
+    let n = dense.count * bins;
+    let rows = CHUNK.div_ceil(w.max(1)).max(1) * stride;
+    g.par_chunks(rows * w.max(1))
+        .zip(dense.pixels.par_chunks(rows * w.max(1)))
         .fold(
-            || vec![0u32; n_idx * bins],
+            || vec![0u32; n],
             |mut h, (gc, lc)| {
                 let (mut last, mut run) = (usize::MAX, 0u32);
-                for (&v, &l) in gc.iter().zip(lc) {
-                    let slot = dense.index(l) * bins + bin(v, bins);
-                    if slot == last {
-                        run += 1;
-                    } else {
-                        if last != usize::MAX {
-                            h[last] += run;
+                for (gr, lr) in gc.chunks(w).zip(lc.chunks(w)).step_by(stride) {
+                    for (&v, &l) in gr.iter().zip(lr) {
+                        let slot = dense.index(l) * bins + bin(v, bins);
+                        if slot == last {
+                            run += 1;
+                        } else {
+                            if last != usize::MAX {
+                                h[last] += run;
+                            }
+                            (last, run) = (slot, 1);
                         }
-                        (last, run) = (slot, 1);
                     }
                 }
                 if last != usize::MAX {
@@ -126,97 +106,255 @@ pub fn segment_percentiles(
             a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
             a
         })
-        .unwrap_or_else(|| vec![0; n_idx * bins]);
+        .unwrap_or_else(|| vec![0; n])
+}
 
-    // Which bins hold the two ranks to interpolate.
-    let p = percentile.clamp(0.0, 100.0) / 100.0;
-    let wants: Vec<Option<Want>> = (0..n_idx)
-        .map(|i| {
-            let h = &hist[i * bins..(i + 1) * bins];
-            let count: u32 = h.iter().sum();
-            if i == 0 || count == 0 {
-                return None;
-            }
-            let pos = p * f64::from(count - 1);
-            let k0 = (pos.floor() as u32).min(count - 1);
-            let k1 = (k0 + 1).min(count - 1);
-            let (mut below, mut acc) = (0u32, 0u32);
-            let (mut bin0, mut bin1) = (None, None);
-            for (b, &c) in h.iter().enumerate() {
-                if bin0.is_none() && acc + c > k0 {
-                    bin0 = Some(b as u32);
-                    below = acc;
-                }
-                if acc + c > k1 {
-                    bin1 = Some(b as u32);
-                    break;
-                }
-                acc += c;
-            }
-            let (bin0, bin1) = (bin0?, bin1?);
-            let gathered = h[bin0 as usize..=bin1 as usize].iter().sum();
-            Some(Want {
-                count,
-                k0,
-                k1,
-                bin0,
-                bin1,
-                below,
-                gathered,
-            })
-        })
-        .collect();
+/// The first bin at which the running count of `h` exceeds `rank`.
+fn bin_of_rank(h: &[u32], rank: u64) -> Option<usize> {
+    let mut acc = 0u64;
+    h.iter().position(|&c| {
+        acc += u64::from(c);
+        acc > rank
+    })
+}
 
-    // Pass 2: gather the values of the wanted bins, grouped by segment.
-    let mut offsets = vec![0usize; n_idx + 1];
-    for i in 0..n_idx {
-        offsets[i + 1] = offsets[i] + wants[i].map_or(0, |w| w.gathered as usize);
-    }
-    let (lo, hi): (Vec<u32>, Vec<u32>) = wants
-        .iter()
-        .map(|w| w.map_or((u32::MAX, 0), |w| (w.bin0, w.bin1)))
-        .unzip();
-    let per_chunk: Vec<Vec<(u32, u32)>> = g
+/// What one pass over all pixels gives for a segment: how many of its
+/// values lie in bins below `lo`, and the exact keys of those in `lo..=hi`.
+struct Bracketed {
+    below: Vec<u32>,
+    inside: Vec<u32>,
+    counts: Vec<u32>,
+    offsets: Vec<usize>,
+    /// First and one past the last pixel index of each dense index.
+    span: Vec<(usize, usize)>,
+}
+
+/// One pass: per dense index, the values in bins `lo[i]..=hi[i]` (as keys)
+/// and the number below `lo[i]`; also every segment's pixel count.
+fn bracket_pass(g: &[f32], dense: &Dense, bins: usize, lo: &[u32], hi: &[u32]) -> Bracketed {
+    let k = dense.count;
+    let binsf = bins as f32;
+    type Chunk = (Vec<u32>, Vec<u32>, Vec<(usize, usize)>, Vec<(u32, u32)>);
+    let per_chunk: Vec<Chunk> = g
         .par_chunks(CHUNK)
         .zip(dense.pixels.par_chunks(CHUNK))
-        .map(|(gc, lc)| {
+        .enumerate()
+        .map(|(c, (gc, lc))| {
+            let (mut below, mut count) = (vec![0u32; k], vec![0u32; k]);
+            let mut span = vec![(usize::MAX, 0usize); k];
             let mut out = Vec::new();
-            for (&v, &l) in gc.iter().zip(lc) {
+            let mut start = 0;
+            while start < lc.len() {
+                let l = lc[start];
+                let end = segments::run_end(lc, start);
                 let i = dense.index(l);
-                let b = bin(v, bins) as u32;
-                if b >= lo[i] && b <= hi[i] {
-                    out.push((i as u32, key(v)));
+                // `bin(v) < lo` and `lo ≤ bin(v) ≤ hi` as comparisons of
+                // the same product `v·bins` (the clamp becomes ±∞ bounds).
+                let bounds = (lo[i], hi[i]);
+                let (lo, hi1) = (
+                    if bounds.0 == 0 {
+                        f32::NEG_INFINITY
+                    } else {
+                        bounds.0 as f32
+                    },
+                    if bounds.1 as usize >= bins - 1 {
+                        f32::INFINITY
+                    } else {
+                        (bounds.1 + 1) as f32
+                    },
+                );
+                let scaled = |v: f32| (if v.is_finite() { v } else { 0.0 }) * binsf;
+                let run = &gc[start..end];
+                // Vectorisable counts per block of 16; the values inside are
+                // gathered (branch-free, through a small buffer) only from
+                // blocks that have some.
+                let mut b = 0u32;
+                for block in run.chunks(16) {
+                    let (mut under, mut inside) = (0u32, 0u32);
+                    for &v in block {
+                        let x = scaled(v);
+                        under += u32::from(x < lo);
+                        inside += u32::from(x >= lo && x < hi1);
+                    }
+                    b += under;
+                    if inside > 0 {
+                        let mut buf = [(0u32, 0u32); 16];
+                        let mut n = 0;
+                        for &v in block {
+                            buf[n] = (i as u32, key(v));
+                            let x = scaled(v);
+                            n += usize::from(x >= lo && x < hi1);
+                        }
+                        out.extend_from_slice(&buf[..n]);
+                    }
                 }
+                below[i] += b;
+                count[i] += run.len() as u32;
+                let sp = &mut span[i];
+                *sp = (sp.0.min(c * CHUNK + start), c * CHUNK + end);
+                start = end;
             }
-            out
+            (below, count, span, out)
         })
         .collect();
-    let mut gathered = vec![0u32; offsets[n_idx]];
+    let mut below = vec![0u32; k];
+    let mut counts = vec![0u32; k];
+    let mut span = vec![(usize::MAX, 0usize); k];
+    let mut sizes = vec![0usize; k];
+    for (b, c, sp, out) in &per_chunk {
+        for i in 0..k {
+            below[i] += b[i];
+            counts[i] += c[i];
+            span[i] = (span[i].0.min(sp[i].0), span[i].1.max(sp[i].1));
+        }
+        for &(i, _) in out {
+            sizes[i as usize] += 1;
+        }
+    }
+    let mut offsets = vec![0usize; k + 1];
+    for i in 0..k {
+        offsets[i + 1] = offsets[i] + sizes[i];
+    }
+    let mut inside = vec![0u32; offsets[k]];
     let mut fill = offsets.clone();
-    for (i, k) in per_chunk.into_iter().flatten() {
-        gathered[fill[i as usize]] = k;
+    for (i, v) in per_chunk.into_iter().flat_map(|(_, _, _, out)| out) {
+        inside[fill[i as usize]] = v;
         fill[i as usize] += 1;
     }
+    Bracketed {
+        below,
+        inside,
+        counts,
+        offsets,
+        span,
+    }
+}
 
-    (0..labels.segments.len())
-        .map(|s| {
-            let i = Dense::of_segment(s);
-            let w = wants[i]?;
-            let slice = &mut gathered[offsets[i]..offsets[i + 1]];
-            let j0 = (w.k0 - w.below) as usize;
-            let j1 = (w.k1 - w.below) as usize;
-            let (_, &mut v0, rest) = slice.select_nth_unstable(j0);
-            let v1 = if j1 == j0 {
-                v0
-            } else {
-                // The next rank is the smallest value above position j0.
-                rest.iter().copied().min().unwrap_or(v0)
-            };
-            let (a, b) = (f64::from(unkey(v0)), f64::from(unkey(v1)));
-            let t = p * f64::from(w.count - 1) - f64::from(w.k0);
-            Some(a + (b - a) * t)
+/// The percentile (fraction `p`) of `count` values of which `below` are
+/// smaller than every key in `slice` and `slice` holds the next ones, or
+/// `None` if a wanted rank lies outside `slice`.
+fn from_keys(slice: &mut [u32], below: u32, count: u32, p: f64) -> Option<f64> {
+    if count == 0 {
+        return None;
+    }
+    let pos = p * f64::from(count - 1);
+    let k0 = (pos.floor() as u32).min(count - 1);
+    let k1 = (k0 + 1).min(count - 1);
+    if k0 < below || (k1 - below) as usize >= slice.len() {
+        return None;
+    }
+    let (j0, j1) = ((k0 - below) as usize, (k1 - below) as usize);
+    let (_, &mut v0, rest) = slice.select_nth_unstable(j0);
+    let v1 = if j1 == j0 {
+        v0
+    } else {
+        // The next rank is the smallest value above position j0.
+        rest.iter().copied().min().unwrap_or(v0)
+    };
+    let (a, b) = (f64::from(unkey(v0)), f64::from(unkey(v1)));
+    Some(a + (b - a) * (pos - f64::from(k0)))
+}
+
+/// The percentile of dense index `i` from its bracket (see [`from_keys`]).
+fn from_bracket(br: &mut Bracketed, i: usize, p: f64) -> Option<f64> {
+    let slice = &mut br.inside[br.offsets[i]..br.offsets[i + 1]];
+    from_keys(slice, br.below[i], br.counts[i], p)
+}
+
+/// The exact `percentile` (0–100, numpy's linear definition) of the gray
+/// values of every segment: entry `i` is for `labels.segments[i]`, `None`
+/// for a segment without pixels.
+///
+/// A histogram of every [`SAMPLE_STRIDE`]-th row brackets, per segment, the
+/// bins that should hold the two wanted ranks (their sample ranks ± 4
+/// standard deviations of a sample quantile, one bin of margin); one pass
+/// over all pixels then counts each segment's values below its bracket and
+/// gathers those inside, and a selection there finds the exact values. A
+/// segment whose ranks fall outside its bracket (the sample rows were not
+/// representative) is redone exactly from all its values, gathered from the
+/// pixels between its first and last.
+pub fn segment_percentiles(
+    gray: &Raster<f32>,
+    labels: &Labels,
+    percentile: f64,
+) -> Vec<Option<f64>> {
+    percentiles_counting_misses(gray, labels, percentile).0
+}
+
+/// [`segment_percentiles`] and the number of segments its sample missed.
+fn percentiles_counting_misses(
+    gray: &Raster<f32>,
+    labels: &Labels,
+    percentile: f64,
+) -> (Vec<Option<f64>>, usize) {
+    if gray.data().is_empty() {
+        return (vec![None; labels.segments.len()], 0);
+    }
+    let dense = segments::dense(labels);
+    let g = gray.data();
+    let w = gray.size().0;
+    let n_idx = dense.count;
+    let bins = (HIST_BUDGET / n_idx).clamp(64, 4096);
+    let p = percentile.clamp(0.0, 100.0) / 100.0;
+
+    // The bracket from the sample rows: the whole range if a segment has no
+    // sample. Index 0 (unlabelled) gets an empty bracket.
+    let bracket = |h: &[u32]| -> (u32, u32) {
+        let m: u64 = h.iter().map(|&c| u64::from(c)).sum();
+        if m == 0 {
+            return (0, bins as u32 - 1);
+        }
+        let mf = m as f64;
+        let d = 4.0 * (p * (1.0 - p) * mf).sqrt() + 2.0;
+        let r0 = (p * (mf - 1.0) - d).max(0.0).floor() as u64;
+        let r1 = ((p * (mf - 1.0) + d).ceil() as u64 + 1).min(m - 1);
+        let b0 = bin_of_rank(h, r0).unwrap_or(0).saturating_sub(1);
+        let b1 = (bin_of_rank(h, r1).unwrap_or(bins - 1) + 1).min(bins - 1);
+        (b0 as u32, b1 as u32)
+    };
+    let sample = histograms(g, &dense, w, SAMPLE_STRIDE, bins);
+    let (lo, hi): (Vec<u32>, Vec<u32>) = (0..n_idx)
+        .map(|i| match i {
+            0 => (u32::MAX, 0),
+            _ => bracket(&sample[i * bins..(i + 1) * bins]),
         })
-        .collect()
+        .unzip();
+    let mut br = bracket_pass(g, &dense, bins, &lo, &hi);
+    let mut got: Vec<Option<f64>> = (0..n_idx)
+        .map(|i| {
+            if i == 0 {
+                None
+            } else {
+                from_bracket(&mut br, i, p)
+            }
+        })
+        .collect();
+
+    // Misses: every value of the segment, from the pixels it spans.
+    let missed: Vec<usize> = (1..n_idx)
+        .filter(|&i| got[i].is_none() && br.counts[i] > 0)
+        .collect();
+    let redone: Vec<Option<f64>> = missed
+        .par_iter()
+        .map(|&i| {
+            let (a, b) = br.span[i];
+            let mut vals: Vec<u32> = g[a..b]
+                .iter()
+                .zip(&dense.pixels[a..b])
+                .filter(|&(_, &l)| dense.index(l) == i)
+                .map(|(&v, _)| key(v))
+                .collect();
+            let count = vals.len() as u32;
+            from_keys(&mut vals, 0, count, p)
+        })
+        .collect();
+    for (&i, v) in missed.iter().zip(redone) {
+        got[i] = v;
+    }
+    let values = (0..labels.segments.len())
+        .map(|s| got[Dense::of_segment(s)])
+        .collect();
+    (values, missed.len())
 }
 
 /// Divides every pixel by its segment's albedo `rho[i]` (for
@@ -236,11 +374,20 @@ pub fn normalise(gray: &Raster<f32>, labels: &Labels, rho: &[f64]) -> (Raster<f3
         .zip(dense.pixels.par_chunks(CHUNK))
         .map(|((o, gc), lc)| {
             let mut n = 0u64;
-            for ((o, &v), &l) in o.iter_mut().zip(gc).zip(lc) {
-                let v = if v.is_finite() { v } else { 0.0 };
-                let y = v / div[dense.index(l)];
-                n += u64::from(y > 1.0);
-                *o = y.clamp(0.0, 1.0);
+            let mut start = 0;
+            while start < lc.len() {
+                let l = lc[start];
+                let end = segments::run_end(lc, start);
+                let d = div[dense.index(l)];
+                let mut c = 0u32;
+                for (o, &v) in o[start..end].iter_mut().zip(&gc[start..end]) {
+                    let v = if v.is_finite() { v } else { 0.0 };
+                    let y = v / d;
+                    c += u32::from(y > 1.0);
+                    *o = y.clamp(0.0, 1.0);
+                }
+                n += u64::from(c);
+                start = end;
             }
             n
         })
@@ -453,6 +600,42 @@ mod tests {
                     "p{p} {}: {g} vs {want}",
                     seg.name
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn a_misleading_sample_falls_back_to_the_exact_histogram() {
+        // The sampled rows (every 8th) are bright, the others dark: the
+        // sample's bracket misses the median of every segment, which must
+        // still come out exact. Wide rows, several chunks, runs of labels.
+        let (w, h) = (700, 240);
+        let mut s = 11u32;
+        let lab = Raster::from_fn(w, h, |x, y| (x / 100 + 7 * (y / 80)) as u32 + 1);
+        let striped = Raster::from_fn(w, h, |_, y| {
+            let r = lcg(&mut s);
+            if y % SAMPLE_STRIDE == 0 {
+                0.9 + 0.1 * r
+            } else {
+                0.5 * r
+            }
+        });
+        // The same without the stripes: the sample is representative.
+        let plain = Raster::from_fn(w, h, |_, _| 0.5 * lcg(&mut s));
+        let labels = Labels::from_raster(lab);
+        for (gray, p, should_miss) in [(&striped, 50.0, true), (&plain, 99.0, false)] {
+            let (got, missed) = percentiles_counting_misses(gray, &labels, p);
+            assert_eq!(missed > 0, should_miss, "p{p}: {missed} missed");
+            for (i, seg) in labels.segments.iter().enumerate() {
+                let vals: Vec<f32> = gray
+                    .data()
+                    .iter()
+                    .zip(labels.raster.data())
+                    .filter(|(_, l)| **l == seg.label)
+                    .map(|(v, _)| *v)
+                    .collect();
+                let want = percentile_sorted(vals, p);
+                assert_eq!(got[i], Some(want), "p{p} {}", seg.name);
             }
         }
     }

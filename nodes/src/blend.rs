@@ -32,6 +32,7 @@ use crate::node::{
 };
 use crate::raster::Raster;
 use crate::scene::{PlaneClass, Scene};
+use crate::segments;
 use crate::value::{Labels, PortType, Stat, Value};
 
 /// The four volume contributions, in the order of Eq. 8.
@@ -79,7 +80,7 @@ pub fn blend_heights(
         let mut x = 0;
         while x < w {
             let l = lab[x];
-            let end = lab[x..].iter().position(|&m| m != l).map_or(w, |n| x + n);
+            let end = segments::run_end(lab, x);
             let wt = weights.table.get(l as usize).unwrap_or(&zero);
             for (t, row) in rows.iter().enumerate() {
                 if let Some(row) = row

@@ -73,6 +73,27 @@ pub fn dense(labels: &Labels) -> Dense<'_> {
     }
 }
 
+/// One past the last index of the run of labels equal to `labels[start]`
+/// that begins at `start` (`start < labels.len()`). Compares 16 labels at a
+/// time (vectorised) while they all match, then one by one.
+#[inline]
+pub fn run_end(labels: &[u32], start: usize) -> usize {
+    const BLOCK: usize = 16;
+    let l = labels[start];
+    let mut i = start + 1;
+    while i + BLOCK <= labels.len()
+        && labels[i..i + BLOCK]
+            .iter()
+            .fold(true, |all, &m| all & (m == l))
+    {
+        i += BLOCK;
+    }
+    while i < labels.len() && labels[i] == l {
+        i += 1;
+    }
+    i
+}
+
 /// The names of all segments, for "unknown segment" errors.
 pub fn known_names(labels: &Labels) -> String {
     const MAX: usize = 20;
