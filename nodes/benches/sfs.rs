@@ -246,37 +246,123 @@ fn bench_heights(c: &mut Criterion) {
                 "heights {name}: {rep:?} in {:.3} s",
                 t0.elapsed().as_secs_f64()
             );
-            // Where the time goes.
-            use rilievo_nodes::sfs::heights::{HeightSystem, arcs_of_normal};
+            // Where the time goes (the steps of `heights_from_normals`).
+            use rilievo_nodes::sfs::heights::HeightSystem;
             use rilievo_nodes::sfs::split::Split;
             let t = std::time::Instant::now();
+            let mut lap = {
+                let mut last = 0.0;
+                move || {
+                    let now = t.elapsed().as_secs_f64();
+                    let d = now - last;
+                    last = now;
+                    d
+                }
+            };
             let d = mask.data();
+            let horizontal: Vec<bool> = normals.data().iter().map(|n| n[2] <= 1e-6).collect();
             let anchors = HeightSystem::outline_anchors(w, h, d);
-            let none = vec![false; w * h];
-            let t_anchor = t.elapsed().as_secs_f64();
-            let mut sys = HeightSystem::new(w, h, d, &none, &anchors);
-            let t_new = t.elapsed().as_secs_f64();
-            let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {
-                arcs_of_normal(*normals.at(x, y))
-            });
-            let mut b = Split::filled(w, h, 0f32);
-            sys.rhs_into(&arcs, &mut b);
-            let t_rhs = t.elapsed().as_secs_f64();
+            let t_anchor = lap();
+            let mut sys = HeightSystem::new(w, h, d, &horizontal, &anchors);
+            let t_new = lap();
+            let (qx, qy) = sys.steps(normals.data());
+            let t_steps = lap();
+            let b = sys.rhs_from_steps(&qx, &qy);
+            let t_rhs = lap();
             let mut z = Split::filled(w, h, 0f32);
             let r = sys
-                .solve(&b, &mut z, 1e-5, 200, |_| Ok::<(), ()>(()))
+                .solve(&b, &mut z, opts.tolerance, opts.max_iterations, |_| {
+                    Ok::<(), ()>(())
+                })
                 .unwrap();
-            let t_solve = t.elapsed().as_secs_f64();
-            let _ = sys.finish(&z);
-            let t_fin = t.elapsed().as_secs_f64();
+            let t_solve = lap();
+            let e = sys.energy_steps(&z, &qx, &qy);
+            let t_energy = lap();
+            let out = sys.finish(&z);
+            let t_fin = lap();
             eprintln!(
-                "  anchors {t_anchor:.3} s, system {:.3} s, arcs+rhs {:.3} s, solve {:.3} s ({} it), finish {:.3} s",
-                t_new - t_anchor,
-                t_rhs - t_new,
-                t_solve - t_rhs,
-                r.iterations,
-                t_fin - t_solve
+                "  flags+anchors {t_anchor:.3} s, system {t_new:.3} s, steps {t_steps:.3} s, \
+                 rhs {t_rhs:.3} s, solve {t_solve:.3} s ({} it, {:.2e}), energy {t_energy:.3} s \
+                 ({e:.4}), finish {t_fin:.3} s",
+                r.iterations, r.relative_residual
             );
+            if std::env::var_os("SFS_BENCH_TIGHT").is_some() {
+                // Accuracy against the exact surface (up to its constant) per tolerance.
+                let (wf, hf) = (w as f64, h as f64);
+                let exact = |x: usize, y: usize| {
+                    let (u, v) = (x as f64 / wf - 0.5, y as f64 / hf - 0.5);
+                    0.25 * wf * (3.0 * u).cos() * (2.0 * v).cos()
+                };
+                let rmse_exact = |z: &[f32]| {
+                    let (mut s, mut k) = (0f64, 0usize);
+                    for (i, &v) in z.iter().enumerate() {
+                        if d[i] {
+                            s += exact(i % w, i / w) - f64::from(v);
+                            k += 1;
+                        }
+                    }
+                    let off = s / k as f64;
+                    let mut sq = 0f64;
+                    for (i, &v) in z.iter().enumerate() {
+                        if d[i] {
+                            sq += (f64::from(v) + off - exact(i % w, i / w)).powi(2);
+                        }
+                    }
+                    (sq / k as f64).sqrt()
+                };
+                let mut ztight = Split::filled(w, h, 0f32);
+                sys.solve(&b, &mut ztight, 1e-7, 400, |_| Ok::<(), ()>(()))
+                    .unwrap();
+                let tight = sys.finish(&ztight);
+                eprintln!("  tight 1e-7: rmse vs exact {:.4e} px", rmse_exact(&tight));
+                for tol in [1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3] {
+                    let mut zt = Split::filled(w, h, 0f32);
+                    let rt = sys
+                        .solve(&b, &mut zt, tol, 400, |_| Ok::<(), ()>(()))
+                        .unwrap();
+                    let zo = sys.finish(&zt);
+                    let (mut sq, mut mx, mut k) = (0f64, 0f32, 0usize);
+                    for (i, (&a, &b)) in zo.iter().zip(&tight).enumerate() {
+                        if d[i] {
+                            sq += f64::from(a - b).powi(2);
+                            mx = mx.max((a - b).abs());
+                            k += 1;
+                        }
+                    }
+                    eprintln!(
+                        "  tol {tol:e}: {} it ({:.2e}), rmse vs exact {:.4e} px, vs tight rms {:.3e} max {mx:.3e} px",
+                        rt.iterations,
+                        rt.relative_residual,
+                        rmse_exact(&zo),
+                        (sq / k.max(1) as f64).sqrt()
+                    );
+                }
+
+                // The default tolerance against a tight solve of the same system.
+                let mut zt = Split::filled(w, h, 0f32);
+                let rt = sys
+                    .solve(&b, &mut zt, 1e-7, 400, |_| Ok::<(), ()>(()))
+                    .unwrap();
+                let tight = sys.finish(&zt);
+                let (mut lo, mut hi, mut sq, mut mx, mut k) =
+                    (f32::MAX, f32::MIN, 0f64, 0f32, 0usize);
+                for (i, (&a, &b)) in out.iter().zip(&tight).enumerate() {
+                    if d[i] {
+                        lo = lo.min(b);
+                        hi = hi.max(b);
+                        sq += f64::from(a - b).powi(2);
+                        mx = mx.max((a - b).abs());
+                        k += 1;
+                    }
+                }
+                eprintln!(
+                    "  vs tight solve ({} it, {:.2e}): rms {:.3e} px, max {mx:.3e} px, range {:.1} px",
+                    rt.iterations,
+                    rt.relative_residual,
+                    (sq / k.max(1) as f64).sqrt(),
+                    hi - lo
+                );
+            }
         }
         g.bench_function(format!("masked/{name}"), |b| {
             b.iter(|| heights_from_normals(&normals, &mask, None, &opts, |_| Ok(())).unwrap())

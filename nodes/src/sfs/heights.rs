@@ -27,8 +27,8 @@
 
 use rayon::prelude::*;
 
-use super::multigrid::{Level, Multigrid, SolveReport};
-use super::split::{Split, shift};
+use super::multigrid::{DOWN, Fine, LEFT, Multigrid, NullSpace, RIGHT, SolveReport, UP};
+use super::split::{Split, rows_per_task, shift};
 use crate::node::NodeError;
 use crate::raster::Raster;
 
@@ -41,6 +41,32 @@ pub const Q_MAX: f32 = 10.0;
 pub fn arcs_of_normal(n: [f32; 3]) -> [f32; 4] {
     let nz = n[2].max(0.0);
     let (rx, ry) = (n[0].hypot(nz), n[1].hypot(nz));
+    let (sx, cx) = if rx > 0.0 {
+        (n[0] / rx, nz / rx)
+    } else {
+        (0.0, 1.0)
+    };
+    let (sy, cy) = if ry > 0.0 {
+        (n[1] / ry, nz / ry)
+    } else {
+        (0.0, 1.0)
+    };
+    [sx, cx, sy, cy]
+}
+
+/// [`arcs_of_normal`] with `√(a² + b²)` for the hypotenuse (several times
+/// faster than `hypot`; the same to rounding for unit normals, and without
+/// NaN for any finite input), `[0, 1, 0, 1]` for a non-finite normal.
+#[inline(always)]
+fn arcs_fast(n: [f32; 3]) -> [f32; 4] {
+    if !(n[0].is_finite() && n[1].is_finite() && n[2].is_finite()) {
+        return [0.0, 1.0, 0.0, 1.0];
+    }
+    let nz = n[2].max(0.0);
+    let (rx, ry) = (
+        (n[0] * n[0] + nz * nz).sqrt(),
+        (n[1] * n[1] + nz * nz).sqrt(),
+    );
     let (sx, cx) = if rx > 0.0 {
         (n[0] / rx, nz / rx)
     } else {
@@ -72,15 +98,22 @@ pub struct HeightSystem {
     w: usize,
     h: usize,
     mg: Multigrid,
-    /// Row-major: in the domain.
-    domain: Vec<bool>,
-    /// Row-major: the connected component of each pixel with edges (`u32::MAX`: none).
-    comp: Vec<u32>,
-    /// The same, split layout.
-    comp_split: Split<u32>,
-    /// Per component: sum of anchor weights is taken over these pixels.
-    anchor: Vec<bool>,
-    components: usize,
+    /// The connected components of the edge graph, as runs per row.
+    ns: NullSpace,
+    /// Row-major indices of the anchor pixels that have edges.
+    anchors: Vec<u32>,
+    /// Row-major indices of the domain pixels without edges.
+    isolated: Vec<u32>,
+}
+
+/// Union–find root with path halving.
+fn find(p: &mut [u32], mut i: u32) -> u32 {
+    while p[i as usize] != i {
+        let g = p[p[i as usize] as usize];
+        p[i as usize] = g;
+        i = g;
+    }
+    i
 }
 
 impl HeightSystem {
@@ -88,97 +121,181 @@ impl HeightSystem {
     /// two pixels of `no_pair`; `anchor` marks the pixels whose mean height
     /// is 0 in each component (see the module doc for the default).
     pub fn new(w: usize, h: usize, domain: &[bool], no_pair: &[bool], anchor: &[bool]) -> Self {
-        let inside = |x: usize, y: usize| domain[y * w + x];
-        let keep = |i: usize, j: usize| domain[i] && domain[j] && !(no_pair[i] && no_pair[j]);
-        let er = Split::from_fn(w, h, 0f32, |x, y| {
-            let i = y * w + x;
-            f32::from(u8::from(x + 1 < w && keep(i, i + 1)))
-        });
-        let ed = Split::from_fn(w, h, 0f32, |x, y| {
-            let i = y * w + x;
-            f32::from(u8::from(y + 1 < h && keep(i, i + w)))
-        });
-        // Connected components of the edge graph (union–find, row-major order).
         let n = w * h;
-        let mut parent: Vec<u32> = (0..n as u32).collect();
-        fn find(p: &mut [u32], mut i: u32) -> u32 {
-            while p[i as usize] != i {
-                let g = p[p[i as usize] as usize];
-                p[i as usize] = g;
-                i = g;
-            }
-            i
-        }
-        let mut has_edge = vec![false; n];
-        for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                let mut link = |j: usize, parent: &mut Vec<u32>| {
-                    has_edge[i] = true;
-                    has_edge[j] = true;
-                    let (a, b) = (find(parent, i as u32), find(parent, j as u32));
-                    if a != b {
-                        let (lo, hi) = (a.min(b), a.max(b));
-                        parent[hi as usize] = lo;
+        assert!(domain.len() == n && no_pair.len() == n && anchor.len() == n);
+        let hw = w.div_ceil(2);
+        let keep = |i: usize, j: usize| domain[i] && domain[j] && !(no_pair[i] && no_pair[j]);
+        // Edge bits and, per row, the chains of cells linked by right edges.
+        let mut code = Split::filled(w, h, 0u8);
+        let chains: Vec<Vec<(u32, u32)>> = if hw == 0 {
+            vec![vec![]; h]
+        } else {
+            let [c0, c1] = &mut code.c;
+            c0.par_chunks_mut(hw)
+                .zip(c1.par_chunks_mut(hw))
+                .enumerate()
+                .with_min_len(rows_per_task(w))
+                .map(|(y, (r0, r1))| {
+                    let mut chains = Vec::new();
+                    let mut start = 0;
+                    let mut open = false;
+                    for x in 0..w {
+                        let i = y * w + x;
+                        let right = x + 1 < w && keep(i, i + 1);
+                        let left = x > 0 && keep(i - 1, i);
+                        let down = y + 1 < h && keep(i, i + w);
+                        let up = y > 0 && keep(i - w, i);
+                        let cd = (u8::from(right) * RIGHT)
+                            | (u8::from(down) * DOWN)
+                            | (u8::from(left) * LEFT)
+                            | (u8::from(up) * UP);
+                        if (x + y) & 1 == 0 {
+                            r0[x >> 1] = cd;
+                        } else {
+                            r1[x >> 1] = cd;
+                        }
+                        if cd != 0 {
+                            if !open {
+                                start = x;
+                                open = true;
+                            }
+                            if !right {
+                                chains.push((start as u32, x as u32 + 1));
+                                open = false;
+                            }
+                        }
                     }
-                };
-                if er.get(x, y) > 0.0 {
-                    link(i + 1, &mut parent);
+                    chains
+                })
+                .collect()
+        };
+        // Chains linked by down edges (row y to y + 1), in row order.
+        let mut offset = Vec::with_capacity(h + 1);
+        offset.push(0u32);
+        for c in &chains {
+            offset.push(offset[offset.len() - 1] + c.len() as u32);
+        }
+        let links: Vec<Vec<(u32, u32)>> = (0..h.saturating_sub(1))
+            .into_par_iter()
+            .with_min_len(16)
+            .map(|y| {
+                let (a, b) = (&chains[y], &chains[y + 1]);
+                let mut out = Vec::new();
+                let (mut i, mut j) = (0, 0);
+                while i < a.len() && j < b.len() {
+                    let (lo, hi) = (a[i].0.max(b[j].0), a[i].1.min(b[j].1));
+                    if lo < hi && (lo..hi).any(|x| code.get(x as usize, y) & DOWN != 0) {
+                        out.push((offset[y] + i as u32, offset[y + 1] + j as u32));
+                    }
+                    if a[i].1 < b[j].1 {
+                        i += 1;
+                    } else {
+                        j += 1;
+                    }
                 }
-                if ed.get(x, y) > 0.0 {
-                    link(i + w, &mut parent);
-                }
+                out
+            })
+            .collect();
+        let total = offset[h] as usize;
+        let mut parent: Vec<u32> = (0..total as u32).collect();
+        for (a, b) in links.iter().flatten() {
+            let (ra, rb) = (find(&mut parent, *a), find(&mut parent, *b));
+            if ra != rb {
+                parent[ra.max(rb) as usize] = ra.min(rb);
             }
         }
-        let mut comp = vec![u32::MAX; n];
-        let mut ids = vec![u32::MAX; n];
+        // Component ids in order of first chain (row-major order of first pixel).
+        let mut ids = vec![u32::MAX; total];
         let mut components = 0u32;
-        for i in 0..n {
-            if has_edge[i] {
-                let r = find(&mut parent, i as u32) as usize;
+        let mut row_runs = Vec::with_capacity(h);
+        for (y, cs) in chains.iter().enumerate() {
+            let mut runs: Vec<(u32, u32, u32)> = Vec::with_capacity(cs.len());
+            for (j, &(x0, x1)) in cs.iter().enumerate() {
+                let r = find(&mut parent, offset[y] + j as u32) as usize;
                 if ids[r] == u32::MAX {
                     ids[r] = components;
                     components += 1;
                 }
-                comp[i] = ids[r];
+                let id = ids[r];
+                match runs.last_mut() {
+                    Some(last) if last.1 == x0 && last.2 == id => last.1 = x1,
+                    _ => runs.push((x0, x1, id)),
+                }
             }
+            row_runs.push(runs);
         }
-        let _ = inside;
+        let ns = NullSpace::new(row_runs, components as usize);
+        let at = |i: usize| code.get(i % w, i / w);
+        let anchors: Vec<u32> = (0..n as u32)
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .filter(|&i| anchor[i as usize] && at(i as usize) != 0)
+            .collect();
+        let isolated: Vec<u32> = (0..n as u32)
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .filter(|&i| domain[i as usize] && at(i as usize) == 0)
+            .collect();
         Self {
             w,
             h,
-            mg: Multigrid::new(Level::new(er, ed)),
-            domain: domain.to_vec(),
-            comp_split: Split::from_fn(w, h, u32::MAX, |x, y| comp[y * w + x]),
-            comp,
-            anchor: anchor.to_vec(),
-            components: components as usize,
+            mg: Multigrid::new(Fine::new(code)),
+            ns,
+            anchors,
+            isolated,
         }
     }
 
     /// The default anchors of `domain`: pixels with a 4-neighbour inside the
     /// image but outside the domain.
     pub fn outline_anchors(w: usize, h: usize, domain: &[bool]) -> Vec<bool> {
-        (0..w * h)
-            .map(|i| {
-                let (x, y) = (i % w, i / w);
-                domain[i]
-                    && ((x > 0 && !domain[i - 1])
-                        || (x + 1 < w && !domain[i + 1])
-                        || (y > 0 && !domain[i - w])
-                        || (y + 1 < h && !domain[i + w]))
-            })
-            .collect()
+        let mut out = vec![false; w * h];
+        if w == 0 {
+            return out;
+        }
+        out.par_chunks_mut(w)
+            .enumerate()
+            .with_min_len(rows_per_task(w))
+            .for_each(|(y, row)| {
+                for (x, o) in row.iter_mut().enumerate() {
+                    let i = y * w + x;
+                    *o = domain[i]
+                        && ((x > 0 && !domain[i - 1])
+                            || (x + 1 < w && !domain[i + 1])
+                            || (y > 0 && !domain[i - w])
+                            || (y + 1 < h && !domain[i + w]));
+                }
+            });
+        out
+    }
+
+    fn code(&self) -> &Split<u8> {
+        &self.mg.fine().code
     }
 
     /// Weights (1 or 0) of the edges to the right.
-    pub fn edge_right(&self) -> &Split<f32> {
-        &self.mg.fine().er
+    pub fn edge_right(&self) -> Split<f32> {
+        self.edge_weights(RIGHT)
     }
 
     /// Weights (1 or 0) of the edges down.
-    pub fn edge_down(&self) -> &Split<f32> {
-        &self.mg.fine().ed
+    pub fn edge_down(&self) -> Split<f32> {
+        self.edge_weights(DOWN)
+    }
+
+    fn edge_weights(&self, bit: u8) -> Split<f32> {
+        let code = self.code();
+        Split {
+            w: code.w,
+            h: code.h,
+            hw: code.hw,
+            c: [0, 1].map(|c| {
+                code.c[c]
+                    .iter()
+                    .map(|&cd| f32::from(u8::from(cd & bit != 0)))
+                    .collect()
+            }),
+        }
     }
 
     /// Grid size.
@@ -193,14 +310,13 @@ impl HeightSystem {
 
     /// Number of connected components of the edge graph.
     pub fn components(&self) -> usize {
-        self.components
+        self.ns.count
     }
 
     /// The right-hand side `Aᵀ q` for the arcs of every pixel.
     pub fn rhs_into(&self, arcs: &Split<[f32; 4]>, b: &mut Split<f32>) {
-        let lev = self.mg.fine();
+        let code = self.code();
         let hw = arcs.hw;
-        let h = self.h;
         if hw == 0 {
             return;
         }
@@ -209,38 +325,35 @@ impl HeightSystem {
             b.c[c]
                 .par_chunks_mut(hw)
                 .enumerate()
-                .with_min_len(super::split::rows_per_task(hw))
+                .with_min_len(rows_per_task(hw))
                 .for_each(|(y, brow)| {
                     let t = shift(c, y);
                     let me = arcs.row(c, y);
                     let other = arcs.row(o, y);
-                    let ers = lev.er.row(c, y);
-                    let ero = lev.er.row(o, y);
-                    let eds = lev.ed.row(c, y);
+                    let cr = code.row(c, y);
                     for k in 0..hw {
-                        let a = me[k];
+                        let (a, cd) = (me[k], cr[k]);
                         let mut s = 0.0;
                         // Own right edge: q = −T_x, contributes −q.
-                        if ers[k] > 0.0 {
+                        if cd & RIGHT != 0 {
                             let n = other[k + t];
                             s += half_tan(a[0], a[1], n[0], n[1]);
                         }
                         // Left edge (from the left neighbour): contributes +q = −T_x.
-                        if k + t >= 1 && ero[k + t - 1] > 0.0 {
+                        if cd & LEFT != 0 {
                             let n = other[k + t - 1];
                             s -= half_tan(a[0], a[1], n[0], n[1]);
                         }
                         // Own down edge: q = +T_y, contributes −q.
-                        if eds[k] > 0.0 {
+                        if cd & DOWN != 0 {
                             let n = arcs.row(o, y + 1)[k];
                             s -= half_tan(a[2], a[3], n[2], n[3]);
                         }
                         // Up edge (from the pixel above): contributes +q = +T_y.
-                        if y > 0 && lev.ed.row(o, y - 1)[k] > 0.0 {
+                        if cd & UP != 0 {
                             let n = arcs.row(o, y - 1)[k];
                             s += half_tan(a[2], a[3], n[2], n[3]);
                         }
-                        let _ = h;
                         brow[k] = s;
                     }
                 });
@@ -249,20 +362,20 @@ impl HeightSystem {
 
     /// `Σ_e ((zⱼ − zᵢ) − q_e)²` over the edges.
     pub fn energy(&self, z: &Split<f32>, arcs: &Split<[f32; 4]>) -> f64 {
-        let lev = self.mg.fine();
+        let code = self.code();
         let (w, h) = (self.w, self.h);
         let rows: Vec<f64> = (0..h)
             .into_par_iter()
             .map(|y| {
                 let mut e = 0.0f64;
                 for x in 0..w {
-                    let (zi, a) = (z.get(x, y), arcs.get(x, y));
-                    if lev.er.get(x, y) > 0.0 {
+                    let (zi, a, cd) = (z.get(x, y), arcs.get(x, y), code.get(x, y));
+                    if cd & RIGHT != 0 {
                         let n = arcs.get(x + 1, y);
                         let r = z.get(x + 1, y) - zi + half_tan(a[0], a[1], n[0], n[1]);
                         e += f64::from(r * r);
                     }
-                    if lev.ed.get(x, y) > 0.0 {
+                    if cd & DOWN != 0 {
                         let n = arcs.get(x, y + 1);
                         let r = z.get(x, y + 1) - zi - half_tan(a[2], a[3], n[2], n[3]);
                         e += f64::from(r * r);
@@ -272,6 +385,151 @@ impl HeightSystem {
             })
             .collect();
         rows.iter().sum()
+    }
+
+    /// The arc height steps of every edge from row-major normals: `qx` of
+    /// the edge to the right (`−tan((αᵢ + αⱼ)/2)`), `qy` of the edge down
+    /// (`+tan((βᵢ + βⱼ)/2)`), 0 where there is no edge. Each normal's arcs
+    /// are computed once (rows in blocks, the next row's arcs kept).
+    pub fn steps(&self, normals: &[[f32; 3]]) -> (Split<f32>, Split<f32>) {
+        const ROWS: usize = 8;
+        let (w, h) = (self.w, self.h);
+        let hw = w.div_ceil(2);
+        let mut qx = Split::filled(w, h, 0f32);
+        let mut qy = Split::filled(w, h, 0f32);
+        if hw == 0 {
+            return (qx, qy);
+        }
+        let code = self.code();
+        let arcs_row = |y: usize, out: &mut Vec<[f32; 4]>| {
+            out.clear();
+            out.extend(normals[y * w..(y + 1) * w].iter().map(|&n| arcs_fast(n)));
+        };
+        let [x0, x1] = &mut qx.c;
+        let [y0, y1] = &mut qy.c;
+        x0.par_chunks_mut(ROWS * hw)
+            .zip(x1.par_chunks_mut(ROWS * hw))
+            .zip(
+                y0.par_chunks_mut(ROWS * hw)
+                    .zip(y1.par_chunks_mut(ROWS * hw)),
+            )
+            .enumerate()
+            .for_each(|(bk, ((x0, x1), (y0, y1)))| {
+                let (mut cur, mut next) = (Vec::with_capacity(w), Vec::with_capacity(w));
+                let (mut rx, mut ry) = (vec![0f32; w], vec![0f32; w]);
+                let ys = bk * ROWS..((bk + 1) * ROWS).min(h);
+                arcs_row(ys.start, &mut cur);
+                for (j, y) in ys.enumerate() {
+                    let has_next = y + 1 < h;
+                    if has_next {
+                        arcs_row(y + 1, &mut next);
+                    }
+                    for x in 0..w {
+                        let (a, cd) = (cur[x], code.get(x, y));
+                        rx[x] = if cd & RIGHT != 0 {
+                            let n = cur[x + 1];
+                            -half_tan(a[0], a[1], n[0], n[1])
+                        } else {
+                            0.0
+                        };
+                        ry[x] = if cd & DOWN != 0 {
+                            let n = next[x];
+                            half_tan(a[2], a[3], n[2], n[3])
+                        } else {
+                            0.0
+                        };
+                    }
+                    let row = j * hw..(j + 1) * hw;
+                    let t = y & 1; // x of entry k of colour 0 is 2k + t
+                    let (e, o) = if t == 0 {
+                        (&mut x0[row.clone()], &mut x1[row.clone()])
+                    } else {
+                        (&mut x1[row.clone()], &mut x0[row.clone()])
+                    };
+                    deinterleave(&rx, e, o);
+                    let (e, o) = if t == 0 {
+                        (&mut y0[row.clone()], &mut y1[row.clone()])
+                    } else {
+                        (&mut y1[row.clone()], &mut y0[row])
+                    };
+                    deinterleave(&ry, e, o);
+                    std::mem::swap(&mut cur, &mut next);
+                }
+            });
+        (qx, qy)
+    }
+
+    /// The right-hand side `Aᵀ q` from the steps of [`HeightSystem::steps`].
+    pub fn rhs_from_steps(&self, qx: &Split<f32>, qy: &Split<f32>) -> Split<f32> {
+        let (w, h, hw) = (qx.w, qx.h, qx.hw);
+        let mut b = Split::filled(w, h, 0f32);
+        if hw == 0 {
+            return b;
+        }
+        let zeros = vec![0f32; hw];
+        for c in 0..2 {
+            let o = 1 - c;
+            b.c[c]
+                .par_chunks_mut(hw)
+                .enumerate()
+                .with_min_len(rows_per_task(hw))
+                .for_each(|(y, brow)| {
+                    let t = shift(c, y);
+                    let (xs, xo, ys) = (qx.row(c, y), qx.row(o, y), qy.row(c, y));
+                    let yu = if y > 0 { qy.row(o, y - 1) } else { &zeros[..] };
+                    // −q_right + q_left − q_down + q_up (each 0 without its edge).
+                    if t == 1 {
+                        for k in 0..hw {
+                            brow[k] = -xs[k] + xo[k] - ys[k] + yu[k];
+                        }
+                    } else {
+                        brow[0] = -xs[0] - ys[0] + yu[0];
+                        for k in 1..hw {
+                            brow[k] = -xs[k] + xo[k - 1] - ys[k] + yu[k];
+                        }
+                    }
+                });
+        }
+        b
+    }
+
+    /// `Σ_e ((zⱼ − zᵢ) − q_e)²` from the steps of [`HeightSystem::steps`]
+    /// (rows summed in `f64`, combined in order).
+    pub fn energy_steps(&self, z: &Split<f32>, qx: &Split<f32>, qy: &Split<f32>) -> f64 {
+        let (h, hw) = (z.h, z.hw);
+        if hw == 0 {
+            return 0.0;
+        }
+        let code = self.code();
+        let mut total = 0.0;
+        for c in 0..2 {
+            let o = 1 - c;
+            let rows: Vec<f64> = (0..h)
+                .into_par_iter()
+                .with_min_len(rows_per_task(hw))
+                .map(|y| {
+                    let t = shift(c, y);
+                    let (zs, zo, cr) = (z.row(c, y), z.row(o, y), code.row(c, y));
+                    let zd = if y + 1 < h { z.row(o, y + 1) } else { zo };
+                    let (xs, ys) = (qx.row(c, y), qy.row(c, y));
+                    let mut e = 0f64;
+                    for k in 0..hw {
+                        let cd = cr[k];
+                        if cd & RIGHT != 0 {
+                            let r = zo[k + t] - zs[k] - xs[k];
+                            e += f64::from(r * r);
+                        }
+                        if cd & DOWN != 0 {
+                            let r = zd[k] - zs[k] - ys[k];
+                            e += f64::from(r * r);
+                        }
+                    }
+                    e
+                })
+                .collect();
+            total += rows.iter().sum::<f64>();
+        }
+        total
     }
 
     /// Solves for `z` from its current value (see [`Multigrid::solve`]).
@@ -291,183 +549,154 @@ impl HeightSystem {
         max_iterations: usize,
         check: impl FnMut(usize) -> Result<(), E>,
     ) -> Result<SolveReport, E> {
-        let mut bc = b.clone();
-        let (comp, nc) = (&self.comp_split, self.components);
-        Self::remove_means(comp, nc, &mut bc);
-        Self::remove_means(comp, nc, z);
-        let rep = self
-            .mg
-            .solve_projected(&bc, z, tol, max_iterations, check, |v| {
-                Self::remove_means(comp, nc, v)
-            })?;
-        Self::remove_means(comp, nc, z);
-        Ok(rep)
+        self.solve_owned(b.clone(), z, tol, max_iterations, check)
     }
 
-    /// Subtracts from `v` its mean over each component of `comp_split`
-    /// (fixed row blocks summed in `f64`, combined in order: independent of
-    /// the thread count).
-    fn remove_means(comp_split: &Split<u32>, nc: usize, v: &mut Split<f32>) {
-        if nc == 0 {
-            return;
-        }
-        const ROWS: usize = 64;
-        let (h, hw) = (v.h, v.hw);
-        let blocks: Vec<(Vec<f64>, Vec<u64>)> = (0..h.div_ceil(ROWS))
-            .into_par_iter()
-            .map(|bk| {
-                let (mut s, mut n) = (vec![0f64; nc], vec![0u64; nc]);
-                for y in bk * ROWS..((bk + 1) * ROWS).min(h) {
-                    for c in 0..2 {
-                        let (vr, cr) = (v.row(c, y), comp_split.row(c, y));
-                        for k in 0..hw {
-                            let id = cr[k];
-                            if id != u32::MAX {
-                                s[id as usize] += f64::from(vr[k]);
-                                n[id as usize] += 1;
-                            }
-                        }
-                    }
-                }
-                (s, n)
-            })
-            .collect();
-        let (mut s, mut n) = (vec![0f64; nc], vec![0u64; nc]);
-        for (bs, bn) in &blocks {
-            for i in 0..nc {
-                s[i] += bs[i];
-                n[i] += bn[i];
-            }
-        }
-        let mean: Vec<f32> = s
-            .iter()
-            .zip(&n)
-            .map(|(s, &n)| if n > 0 { (s / n as f64) as f32 } else { 0.0 })
-            .collect();
-        if mean.iter().all(|m| *m == 0.0) {
-            return;
-        }
-        for c in 0..2 {
-            let comp = &comp_split.c[c];
-            v.c[c]
-                .par_chunks_mut(hw.max(1) * ROWS)
-                .zip(comp.par_chunks(hw.max(1) * ROWS))
-                .for_each(|(vv, cc)| {
-                    for (x, &id) in vv.iter_mut().zip(cc) {
-                        if id != u32::MAX {
-                            *x -= mean[id as usize];
-                        }
-                    }
-                });
-        }
+    /// [`HeightSystem::solve`] consuming `b`.
+    fn solve_owned<E>(
+        &mut self,
+        mut b: Split<f32>,
+        z: &mut Split<f32>,
+        tol: f64,
+        max_iterations: usize,
+        check: impl FnMut(usize) -> Result<(), E>,
+    ) -> Result<SolveReport, E> {
+        self.ns.remove_means(&mut b);
+        self.ns.remove_means(z);
+        let rep = self
+            .mg
+            .solve_projected(&b, z, tol, max_iterations, check, Some(&self.ns))?;
+        self.ns.remove_means(z);
+        Ok(rep)
     }
 
     /// Row-major heights: pixels without edges get the mean of their
     /// neighbours with edges, then each component is shifted so its anchors
     /// average 0. Pixels outside the domain are 0.
-    #[allow(clippy::needless_range_loop)] // `i` indexes several row-major arrays at once
     pub fn finish(&self, z: &Split<f32>) -> Vec<f32> {
         let (w, h) = (self.w, self.h);
-        let mut out = z.to_row_major();
         let n = w * h;
-        // Isolated domain pixels.
-        let mut fill = Vec::new();
-        for i in 0..n {
-            if self.domain[i] && self.comp[i] == u32::MAX {
-                let (x, y) = (i % w, i / w);
+        let has = |x: usize, y: usize| self.code().get(x, y) != 0;
+        let neighbours = |i: usize| {
+            let (x, y) = (i % w, i / w);
+            [
+                (x > 0).then(|| (x - 1, y)),
+                (x + 1 < w).then(|| (x + 1, y)),
+                (y > 0).then(|| (x, y - 1)),
+                (y + 1 < h).then(|| (x, y + 1)),
+            ]
+        };
+        // Isolated domain pixels: the mean of their neighbours with edges.
+        let fill: Vec<(usize, f32)> = self
+            .isolated
+            .iter()
+            .map(|&i| {
                 let (mut s, mut k) = (0f64, 0u32);
-                let mut add = |j: usize| {
-                    if self.comp[j] != u32::MAX {
-                        s += f64::from(out[j]);
+                for (x, y) in neighbours(i as usize).into_iter().flatten() {
+                    if has(x, y) {
+                        s += f64::from(z.get(x, y));
                         k += 1;
                     }
+                }
+                let v = if k > 0 {
+                    (s / f64::from(k)) as f32
+                } else {
+                    0.0
                 };
-                if x > 0 {
-                    add(i - 1);
-                }
-                if x + 1 < w {
-                    add(i + 1);
-                }
-                if y > 0 {
-                    add(i - w);
-                }
-                if y + 1 < h {
-                    add(i + w);
-                }
-                fill.push((
-                    i,
-                    if k > 0 {
-                        (s / f64::from(k)) as f32
-                    } else {
-                        0.0
-                    },
-                ));
-            }
-        }
-        for (i, v) in fill {
-            out[i] = v;
-        }
-        // Constants per component.
-        let nc = self.components;
+                (i as usize, v)
+            })
+            .collect();
+        // Constants per component: the mean over its anchors, else over its
+        // pixels on the image border.
+        let nc = self.ns.count;
         let mut sum = vec![0f64; nc];
         let mut cnt = vec![0u64; nc];
-        let mut bsum = vec![0f64; nc];
-        let mut bcnt = vec![0u64; nc];
-        for i in 0..n {
-            let c = self.comp[i];
-            if c == u32::MAX {
-                continue;
+        for &i in &self.anchors {
+            let (x, y) = (i as usize % w, i as usize / w);
+            if let Some(c) = self.ns.at(x, y) {
+                sum[c as usize] += f64::from(z.get(x, y));
+                cnt[c as usize] += 1;
             }
-            let c = c as usize;
-            if self.anchor[i] {
-                sum[c] += f64::from(out[i]);
-                cnt[c] += 1;
+        }
+        if cnt.contains(&0) {
+            let mut bsum = vec![0f64; nc];
+            let mut bcnt = vec![0u64; nc];
+            for y in 0..h {
+                let xs: Vec<usize> = if y == 0 || y + 1 == h {
+                    (0..w).collect()
+                } else {
+                    vec![0, w - 1]
+                };
+                for x in xs {
+                    if let Some(c) = self.ns.at(x, y) {
+                        bsum[c as usize] += f64::from(z.get(x, y));
+                        bcnt[c as usize] += 1;
+                    }
+                }
+                if w == 1 && !(y == 0 || y + 1 == h) {
+                    // x = 0 = w − 1 was counted twice.
+                    if let Some(c) = self.ns.at(0, y) {
+                        bsum[c as usize] -= f64::from(z.get(0, y));
+                        bcnt[c as usize] -= 1;
+                    }
+                }
             }
-            let (x, y) = (i % w, i / w);
-            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                bsum[c] += f64::from(out[i]);
-                bcnt[c] += 1;
+            for c in 0..nc {
+                if cnt[c] == 0 {
+                    (sum[c], cnt[c]) = (bsum[c], bcnt[c]);
+                }
             }
         }
         let shift: Vec<f32> = (0..nc)
             .map(|c| {
                 if cnt[c] > 0 {
                     (sum[c] / cnt[c] as f64) as f32
-                } else if bcnt[c] > 0 {
-                    (bsum[c] / bcnt[c] as f64) as f32
                 } else {
                     0.0
                 }
             })
             .collect();
+        let mut out = vec![0f32; n];
+        if w > 0 {
+            out.par_chunks_mut(w)
+                .enumerate()
+                .with_min_len(rows_per_task(w))
+                .for_each(|(y, row)| {
+                    for &(x0, x1, id) in self.ns.row(y) {
+                        let s = shift[id as usize];
+                        for x in x0 as usize..x1 as usize {
+                            row[x] = z.get(x, y) - s;
+                        }
+                    }
+                });
+        }
         // Isolated pixels follow the component of a neighbour.
-        for i in 0..n {
-            if !self.domain[i] {
-                out[i] = 0.0;
-                continue;
-            }
-            let c = self.comp[i];
-            if c != u32::MAX {
-                out[i] -= shift[c as usize];
-            } else {
-                let (x, y) = (i % w, i / w);
-                let nb = [
-                    (x > 0).then(|| i - 1),
-                    (x + 1 < w).then(|| i + 1),
-                    (y > 0).then(|| i - w),
-                    (y + 1 < h).then(|| i + w),
-                ];
-                if let Some(c) = nb
-                    .iter()
-                    .flatten()
-                    .map(|&j| self.comp[j])
-                    .find(|&c| c != u32::MAX)
-                {
-                    out[i] -= shift[c as usize];
-                }
-            }
+        for (i, v) in fill {
+            let c = neighbours(i)
+                .into_iter()
+                .flatten()
+                .find_map(|(x, y)| self.ns.at(x, y));
+            out[i] = match c {
+                Some(c) => v - shift[c as usize],
+                None => v,
+            };
         }
         out
+    }
+}
+
+/// Entries `x = 2k` of `row` into `even[k]`, `x = 2k + 1` into `odd[k]`.
+#[inline(always)]
+fn deinterleave(row: &[f32], even: &mut [f32], odd: &mut [f32]) {
+    for (k, e) in even.iter_mut().enumerate() {
+        if let Some(&v) = row.get(2 * k) {
+            *e = v;
+        }
+    }
+    for (k, o) in odd.iter_mut().enumerate() {
+        if let Some(&v) = row.get(2 * k + 1) {
+            *o = v;
+        }
     }
 }
 
@@ -531,16 +760,8 @@ pub fn heights_from_normals(
         .collect();
     let anchors = HeightSystem::outline_anchors(w, h, d);
     let mut sys = HeightSystem::new(w, h, d, &horizontal, &anchors);
-    let arcs = Split::from_fn(w, h, [0.0, 1.0, 0.0, 1.0], |x, y| {
-        let n = nd[y * w + x];
-        if n.iter().all(|c| c.is_finite()) {
-            arcs_of_normal(n)
-        } else {
-            [0.0, 1.0, 0.0, 1.0]
-        }
-    });
-    let mut b = Split::filled(w, h, 0f32);
-    sys.rhs_into(&arcs, &mut b);
+    let (qx, qy) = sys.steps(nd);
+    let b = sys.rhs_from_steps(&qx, &qy);
     let mut z = match start {
         Some(s) => Split::from_fn(w, h, 0.0, |x, y| {
             let v = *s.at(x, y);
@@ -552,8 +773,8 @@ pub fn heights_from_normals(
         }),
         None => Split::filled(w, h, 0f32),
     };
-    let rep = sys.solve(&b, &mut z, options.tolerance, options.max_iterations, check)?;
-    let energy = sys.energy(&z, &arcs);
+    let rep = sys.solve_owned(b, &mut z, options.tolerance, options.max_iterations, check)?;
+    let energy = sys.energy_steps(&z, &qx, &qy);
     let out = sys.finish(&z);
     let report = HeightsReport {
         iterations: rep.iterations,
