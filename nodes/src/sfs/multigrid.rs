@@ -434,10 +434,48 @@ fn apply_into<O: Op>(op: &O, z: &Split<f32>, out: &mut Split<f32>, b: Option<&Sp
 /// Σ a·b of one row in `f64`.
 #[inline(always)]
 fn row_dot(a: &[f32], b: &[f32]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(&u, &v)| f64::from(u) * f64::from(v))
-        .sum::<f64>()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0f64; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..LANES {
+            acc[l] += f64::from(x[l]) * f64::from(y[l]);
+        }
+    }
+    for (l, (&x, &y)) in ra.iter().zip(rb).enumerate() {
+        acc[l] += f64::from(x) * f64::from(y);
+    }
+    lanes_sum(acc)
+}
+
+/// Σ a of one row in `f64` (see [`row_dot`]).
+#[inline(always)]
+fn row_sum(a: &[f32]) -> f64 {
+    let mut acc = [0f64; LANES];
+    let ca = a.chunks_exact(LANES);
+    let ra = ca.remainder();
+    for x in ca {
+        for l in 0..LANES {
+            acc[l] += f64::from(x[l]);
+        }
+    }
+    for (l, &x) in ra.iter().enumerate() {
+        acc[l] += f64::from(x);
+    }
+    lanes_sum(acc)
+}
+
+/// Independent accumulators of the row reductions: a single `f64` sum is
+/// bound by the latency of one addition per entry (≈ 27 ms per 20 MP
+/// plane); entry `k` goes to lane `k mod LANES`, lanes are combined in a
+/// fixed order, so the result does not depend on threads.
+const LANES: usize = 8;
+
+#[inline(always)]
+fn lanes_sum(a: [f64; LANES]) -> f64 {
+    ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]))
 }
 
 /// The constant vectors of the connected components of the edge graph: per
@@ -501,12 +539,7 @@ impl NullSpace {
     #[inline(always)]
     fn row_sums(&self, c: usize, y: usize, v: &[f32], out: &mut Vec<f64>) {
         for &(x0, x1, _) in self.row(y) {
-            out.push(
-                v[Self::range(c, y, x0, x1)]
-                    .iter()
-                    .map(|&a| f64::from(a))
-                    .sum(),
-            );
+            out.push(row_sum(&v[Self::range(c, y, x0, x1)]));
         }
     }
 
@@ -1070,12 +1103,11 @@ fn update_zr(
                     ns.row_subtract(c, y, rrow, mean_r);
                 }
                 let (pr, apr) = (p.row(c, y), ap.row(c, y));
-                let mut acc = 0f64;
                 for (((z, r), &p), &a) in zr.iter_mut().zip(rrow.iter_mut()).zip(pr).zip(apr) {
                     *z += alpha * p;
                     *r -= alpha * a;
-                    acc += f64::from(*r) * f64::from(*r);
                 }
+                let acc = row_dot(rrow, rrow);
                 let mut o = Vec::new();
                 if let Some(ns) = ns {
                     ns.row_sums(c, y, rrow, &mut o);
