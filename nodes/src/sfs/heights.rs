@@ -24,6 +24,22 @@
 //! is the component's pixels with a 4-neighbour inside the image but outside
 //! the domain; a component without any (it fills the image) uses its pixels
 //! on the image border.
+//!
+//! **Tolerance.** [`HeightsOptions`] stops at a relative residual of 1e-4.
+//! Measured on the 20 MP bench input (`SFS_BENCH_TIGHT=1` of
+//! `benches/sfs.rs`: exact normals of a smooth surface spanning 1170 px on
+//! an irregular blob), the error against the exact surface is the
+//! discretisation's, RMSE 0.0866 px whatever the tolerance down to 1e-4
+//! (0.08656 px solved to 1e-7, 0.08660 px at 1e-4); the heights differ from
+//! that tight solve by 2.8e-4 px RMS, 1.1e-3 px at most. 1e-5 costs one
+//! more V-cycle for a difference of 4e-5 px; 1e-3 saves one but moves the
+//! heights by up to 0.011 px and the RMSE to 0.0877 px.
+//!
+//! **Cost.** The build is a few parallel passes: edge bits per pixel, the
+//! components from the runs of pixels linked by right edges (union–find
+//! over runs, not pixels), the arcs of each normal computed once with the
+//! two steps `q` of its right and lower edges. The solve is memory-bound;
+//! see [`super::multigrid`] for how its passes were cut.
 
 use rayon::prelude::*;
 
@@ -225,17 +241,26 @@ impl HeightSystem {
             row_runs.push(runs);
         }
         let ns = NullSpace::new(row_runs, components as usize);
-        let at = |i: usize| code.get(i % w, i / w);
-        let anchors: Vec<u32> = (0..n as u32)
+        // Anchors with edges and domain pixels without, row by row in order.
+        let (anchors, isolated): (Vec<Vec<u32>>, Vec<Vec<u32>>) = (0..h)
             .into_par_iter()
-            .with_min_len(1 << 14)
-            .filter(|&i| anchor[i as usize] && at(i as usize) != 0)
-            .collect();
-        let isolated: Vec<u32> = (0..n as u32)
-            .into_par_iter()
-            .with_min_len(1 << 14)
-            .filter(|&i| domain[i as usize] && at(i as usize) == 0)
-            .collect();
+            .with_min_len(16)
+            .map(|y| {
+                let (mut a, mut iso) = (Vec::new(), Vec::new());
+                for x in 0..w {
+                    let i = y * w + x;
+                    let has = code.get(x, y) != 0;
+                    if has && anchor[i] {
+                        a.push(i as u32);
+                    }
+                    if !has && domain[i] {
+                        iso.push(i as u32);
+                    }
+                }
+                (a, iso)
+            })
+            .unzip();
+        let (anchors, isolated) = (anchors.concat(), isolated.concat());
         Self {
             w,
             h,
@@ -563,9 +588,9 @@ impl HeightSystem {
     ) -> Result<SolveReport, E> {
         self.ns.remove_means(&mut b);
         self.ns.remove_means(z);
-        let rep = self
-            .mg
-            .solve_projected(&b, z, tol, max_iterations, check, Some(&self.ns))?;
+        let rep =
+            self.mg
+                .solve_projected_owned(b, z, tol, max_iterations, check, Some(&self.ns))?;
         self.ns.remove_means(z);
         Ok(rep)
     }
@@ -703,8 +728,8 @@ fn deinterleave(row: &[f32], even: &mut [f32], odd: &mut [f32]) {
 /// Settings of [`heights_from_normals`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HeightsOptions {
-    /// Stop when `‖Aᵀq − AᵀA z‖ ≤ tolerance · ‖Aᵀq‖` (default 1e-5: in `f32`
-    /// the residual stagnates near 1e-6).
+    /// Stop when `‖Aᵀq − AᵀA z‖ ≤ tolerance · ‖Aᵀq‖` (default 1e-4, see
+    /// the module doc; in `f32` the residual stagnates near 1e-6–1e-7).
     pub tolerance: f64,
     /// At most this many conjugate-gradient iterations.
     pub max_iterations: usize,
@@ -713,7 +738,7 @@ pub struct HeightsOptions {
 impl Default for HeightsOptions {
     fn default() -> Self {
         Self {
-            tolerance: 1e-5,
+            tolerance: 1e-4,
             max_iterations: 200,
         }
     }

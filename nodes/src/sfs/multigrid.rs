@@ -145,30 +145,61 @@ impl Fine {
 
     /// The next coarser level (2×2 blocks).
     fn coarsen(&self) -> Level {
-        let (h, hw) = (self.code.h, self.code.hw);
-        let (wc, hc) = (hw, h.div_ceil(2));
-        let mut er = Split::filled(wc, hc, 0f32);
-        let mut ed = Split::filled(wc, hc, 0f32);
-        let bit = |c: usize, y: usize, k: usize, b: u8| {
-            f32::from(u8::from(self.code.row(c, y)[k] & b != 0))
+        let code = &self.code;
+        let bit = move |c: usize, y: usize, k: usize, b: u8| {
+            f32::from(u8::from(code.row(c, y)[k] & b != 0))
         };
-        for yc in 0..hc {
-            let (y0, y1) = (2 * yc, 2 * yc + 1);
-            for xc in 0..wc {
-                // Crossing to the right: fine (2X+1, 2Y) black row y0, (2X+1, 2Y+1) red row y1.
-                let mut r = bit(1, y0, xc, RIGHT);
-                let mut d = 0.0;
-                if y1 < h {
-                    r += bit(0, y1, xc, RIGHT);
-                    // Crossing down: fine (2X, 2Y+1) black and (2X+1, 2Y+1) red, row y1.
-                    d = bit(1, y1, xc, DOWN) + bit(0, y1, xc, DOWN);
-                }
-                er.set(xc, yc, COARSE_SCALE * r);
-                ed.set(xc, yc, COARSE_SCALE * d);
+        coarsen_with(code.h, code.hw, |y0, y1, xc| {
+            // Crossing to the right: fine (2X+1, 2Y) black row y0, (2X+1, 2Y+1) red row y1.
+            // Crossing down: fine (2X, 2Y+1) black and (2X+1, 2Y+1) red, row y1.
+            match y1 {
+                Some(y1) => (
+                    bit(1, y0, xc, RIGHT) + bit(0, y1, xc, RIGHT),
+                    bit(1, y1, xc, DOWN) + bit(0, y1, xc, DOWN),
+                ),
+                None => (bit(1, y0, xc, RIGHT), 0.0),
             }
-        }
-        Level::new(er, ed)
+        })
     }
+}
+
+/// A coarse level of a `h`-row grid with `hw` entries per colour row:
+/// `cross(y0, y1, xc)` gives the summed fine weights crossing right and
+/// down from block `xc` of fine rows `y0`, `y1` (`None` past the grid).
+fn coarsen_with(
+    h: usize,
+    hw: usize,
+    cross: impl Fn(usize, Option<usize>, usize) -> (f32, f32) + Sync,
+) -> Level {
+    let (wc, hc) = (hw, h.div_ceil(2));
+    let mut er = Split::filled(wc, hc, 0f32);
+    let mut ed = Split::filled(wc, hc, 0f32);
+    let hwc = er.hw;
+    if hwc > 0 {
+        let [r0, r1] = &mut er.c;
+        let [d0, d1] = &mut ed.c;
+        r0.par_chunks_mut(hwc)
+            .zip(r1.par_chunks_mut(hwc))
+            .zip(d0.par_chunks_mut(hwc).zip(d1.par_chunks_mut(hwc)))
+            .enumerate()
+            .with_min_len(rows_per_task(wc))
+            .for_each(|(yc, ((r0, r1), (d0, d1)))| {
+                let (y0, y1) = (2 * yc, 2 * yc + 1);
+                let y1 = (y1 < h).then_some(y1);
+                for xc in 0..wc {
+                    let (r, d) = cross(y0, y1, xc);
+                    // Coarse (xc, yc) has colour (xc + yc) & 1 and index xc / 2.
+                    let (rr, dd) = if (xc + yc) & 1 == 0 {
+                        (&mut *r0, &mut *d0)
+                    } else {
+                        (&mut *r1, &mut *d1)
+                    };
+                    rr[xc >> 1] = COARSE_SCALE * r;
+                    dd[xc >> 1] = COARSE_SCALE * d;
+                }
+            });
+    }
+    Level::new(er, ed)
 }
 
 impl Op for Fine {
@@ -270,24 +301,14 @@ impl Level {
 
     /// The next coarser level (2×2 blocks).
     fn coarsen(&self) -> Level {
-        let (h, hw) = (self.er.h, self.er.hw);
-        let (wc, hc) = (hw, h.div_ceil(2));
-        let mut er = Split::filled(wc, hc, 0f32);
-        let mut ed = Split::filled(wc, hc, 0f32);
-        for yc in 0..hc {
-            let (y0, y1) = (2 * yc, 2 * yc + 1);
-            for xc in 0..wc {
-                let mut r = self.er.row(1, y0)[xc];
-                let mut d = 0.0;
-                if y1 < h {
-                    r += self.er.row(0, y1)[xc];
-                    d = self.ed.row(1, y1)[xc] + self.ed.row(0, y1)[xc];
-                }
-                er.set(xc, yc, COARSE_SCALE * r);
-                ed.set(xc, yc, COARSE_SCALE * d);
-            }
-        }
-        Level::new(er, ed)
+        let (er, ed) = (&self.er, &self.ed);
+        coarsen_with(er.h, er.hw, |y0, y1, xc| match y1 {
+            Some(y1) => (
+                er.row(1, y0)[xc] + er.row(0, y1)[xc],
+                ed.row(1, y1)[xc] + ed.row(0, y1)[xc],
+            ),
+            None => (er.row(1, y0)[xc], 0.0),
+        })
     }
 }
 
@@ -1047,7 +1068,6 @@ struct Work {
 #[derive(Clone, Debug)]
 pub struct Multigrid {
     fine: Fine,
-    fine_xr: Vec<f32>,
     coarse: Vec<Level>,
     work: Vec<Work>,
 }
@@ -1209,13 +1229,7 @@ impl Multigrid {
                 }
             })
             .collect();
-        let fine_xr = vec![0.0; fine.code.hw * fine.code.h];
-        Self {
-            fine,
-            fine_xr,
-            coarse,
-            work,
-        }
+        Self { fine, coarse, work }
     }
 
     /// The finest level.
@@ -1229,18 +1243,20 @@ impl Multigrid {
     }
 
     /// `out = M⁻¹ r` (one V-cycle), with `r` read through its pending
-    /// projection; with `stats`, the numbers of [`Stats`].
+    /// projection and `xr` (`hw·h` entries) as scratch; with `stats`, the
+    /// numbers of [`Stats`].
     fn precondition_rhs(
         &mut self,
         rhs: Rhs,
         out: &mut Split<f32>,
+        xr: &mut [f32],
         stats: Option<Option<&NullSpace>>,
     ) -> Option<Stats> {
         cycle(
             &self.fine,
             rhs,
             out,
-            &mut self.fine_xr,
+            xr,
             &self.coarse,
             &mut self.work,
             stats,
@@ -1250,7 +1266,8 @@ impl Multigrid {
     /// `out = M⁻¹ r` (one V-cycle).
     #[cfg(test)]
     fn precondition(&mut self, r: &Split<f32>, out: &mut Split<f32>) {
-        self.precondition_rhs(Rhs { b: r, shift: None }, out, None);
+        let mut xr = vec![0f32; r.hw * r.h];
+        self.precondition_rhs(Rhs { b: r, shift: None }, out, &mut xr, None);
     }
 
     /// `out = A z` on the fine level (with `b`: `out = b − A z`).
@@ -1288,7 +1305,7 @@ impl Multigrid {
         z: &mut Split<f32>,
         tol: f64,
         max_iterations: usize,
-        mut check: impl FnMut(usize) -> Result<(), E>,
+        check: impl FnMut(usize) -> Result<(), E>,
         ns: Option<&NullSpace>,
     ) -> Result<SolveReport, E> {
         let (w, h) = self.fine.size();
@@ -1298,6 +1315,53 @@ impl Multigrid {
         }
         let mut r = Split::filled(w, h, 0f32);
         self.apply_into(z, &mut r, Some(b));
+        let ap = Split::filled(w, h, 0f32);
+        self.cg(bnorm, r, ap, z, tol, max_iterations, check, ns)
+    }
+
+    /// [`Multigrid::solve_projected`] consuming `b` (its storage becomes
+    /// the residual's).
+    pub fn solve_projected_owned<E>(
+        &mut self,
+        mut b: Split<f32>,
+        z: &mut Split<f32>,
+        tol: f64,
+        max_iterations: usize,
+        check: impl FnMut(usize) -> Result<(), E>,
+        ns: Option<&NullSpace>,
+    ) -> Result<SolveReport, E> {
+        let (w, h) = self.fine.size();
+        let bnorm = dot(&b, &b).sqrt();
+        if bnorm == 0.0 || w * h == 0 {
+            return Ok(SolveReport::default());
+        }
+        // r = b − A z in place (the same arithmetic as `apply_into` with `b`).
+        let mut ap = Split::filled(w, h, 0f32);
+        self.apply_into(z, &mut ap, None);
+        for c in 0..2 {
+            b.c[c]
+                .par_chunks_mut(1 << 14)
+                .zip(ap.c[c].par_chunks(1 << 14))
+                .for_each(|(r, a)| r.iter_mut().zip(a).for_each(|(r, &a)| *r -= a));
+        }
+        self.cg(bnorm, b, ap, z, tol, max_iterations, check, ns)
+    }
+
+    /// The conjugate-gradient iterations from the residual `r` (`ap`:
+    /// scratch of the same size).
+    #[allow(clippy::too_many_arguments)]
+    fn cg<E>(
+        &mut self,
+        bnorm: f64,
+        mut r: Split<f32>,
+        mut ap: Split<f32>,
+        z: &mut Split<f32>,
+        tol: f64,
+        max_iterations: usize,
+        mut check: impl FnMut(usize) -> Result<(), E>,
+        ns: Option<&NullSpace>,
+    ) -> Result<SolveReport, E> {
+        let (w, h) = self.fine.size();
         if let Some(ns) = ns {
             ns.remove_means(&mut r);
         }
@@ -1324,13 +1388,14 @@ impl Multigrid {
                 None => (vec![], st.dot),
             }
         };
+        // The V-cycle's scratch is `ap`, free between its use in the update
+        // of r and its next computation.
         let st = self
-            .precondition_rhs(Rhs { b: &r, shift: None }, &mut s, Some(ns))
+            .precondition_rhs(Rhs { b: &r, shift: None }, &mut s, &mut ap.c[0], Some(ns))
             .expect("stats requested");
         let (mut mean_s, mut rs) = finish(st);
         let mut p_old = Split::filled(w, h, 0f32);
         let mut p = Split::filled(w, h, 0f32);
-        let mut ap = Split::filled(w, h, 0f32);
         let mut beta = 0f32;
         let mut it = 0;
         while it < max_iterations {
@@ -1356,7 +1421,7 @@ impl Multigrid {
                 shift: ns.map(|n| (n, &mean_r[..])),
             };
             let st = self
-                .precondition_rhs(rhs, &mut s, Some(ns))
+                .precondition_rhs(rhs, &mut s, &mut ap.c[0], Some(ns))
                 .expect("stats requested");
             let (m, rs_new) = finish(st);
             mean_s = m;
