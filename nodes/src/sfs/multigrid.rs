@@ -146,10 +146,8 @@ impl Fine {
     /// The next coarser level (2×2 blocks).
     fn coarsen(&self) -> Level {
         let code = &self.code;
-        let bit = move |c: usize, y: usize, k: usize, b: u8| {
-            f32::from(u8::from(code.row(c, y)[k] & b != 0))
-        };
-        coarsen_with(code.h, code.hw, |y0, y1, xc| {
+        let bit = move |c: usize, y: usize, k: usize, b: u8| u16::from(code.row(c, y)[k] & b != 0);
+        coarsen_with(code.h, code.hw, COARSE_SCALE, |y0, y1, xc| {
             // Crossing to the right: fine (2X+1, 2Y) black row y0, (2X+1, 2Y+1) red row y1.
             // Crossing down: fine (2X, 2Y+1) black and (2X+1, 2Y+1) red, row y1.
             match y1 {
@@ -157,23 +155,25 @@ impl Fine {
                     bit(1, y0, xc, RIGHT) + bit(0, y1, xc, RIGHT),
                     bit(1, y1, xc, DOWN) + bit(0, y1, xc, DOWN),
                 ),
-                None => (bit(1, y0, xc, RIGHT), 0.0),
+                None => (bit(1, y0, xc, RIGHT), 0),
             }
         })
     }
 }
 
 /// A coarse level of a `h`-row grid with `hw` entries per colour row:
-/// `cross(y0, y1, xc)` gives the summed fine weights crossing right and
-/// down from block `xc` of fine rows `y0`, `y1` (`None` past the grid).
+/// `cross(y0, y1, xc)` gives the crossing counts right and down from block
+/// `xc` of fine rows `y0`, `y1` (`None` past the grid); one crossing weighs
+/// `scale`.
 fn coarsen_with(
     h: usize,
     hw: usize,
-    cross: impl Fn(usize, Option<usize>, usize) -> (f32, f32) + Sync,
+    scale: f32,
+    cross: impl Fn(usize, Option<usize>, usize) -> (u16, u16) + Sync,
 ) -> Level {
     let (wc, hc) = (hw, h.div_ceil(2));
-    let mut er = Split::filled(wc, hc, 0f32);
-    let mut ed = Split::filled(wc, hc, 0f32);
+    let mut er = Split::filled(wc, hc, 0u16);
+    let mut ed = Split::filled(wc, hc, 0u16);
     let hwc = er.hw;
     if hwc > 0 {
         let [r0, r1] = &mut er.c;
@@ -194,12 +194,12 @@ fn coarsen_with(
                     } else {
                         (&mut *r1, &mut *d1)
                     };
-                    rr[xc >> 1] = COARSE_SCALE * r;
-                    dd[xc >> 1] = COARSE_SCALE * d;
+                    rr[xc >> 1] = r;
+                    dd[xc >> 1] = d;
                 }
             });
     }
-    Level::new(er, ed)
+    Level::new(er, ed, scale)
 }
 
 impl Op for Fine {
@@ -249,48 +249,33 @@ impl Op for Fine {
     }
 }
 
-/// A coarse level: edge weights as `f32`.
+/// A coarse level. Level `l`'s edge weights are `n·2⁻ˡ` with `n` the number
+/// of fine edges crossing between the two blocks (at most `2ˡ`), so they
+/// are stored as the integers `n` (2 bytes) and the diagonal is summed on
+/// the fly: a third of the bytes of `f32` weights and diagonal, the same
+/// values bit for bit (sums of small dyadic numbers are exact in `f32`).
 #[derive(Clone, Debug)]
 pub struct Level {
-    /// Weight of the edge from each cell to its right neighbour.
-    pub er: Split<f32>,
-    /// Weight of the edge from each cell to its lower neighbour.
-    pub ed: Split<f32>,
-    /// `Σ weights` of each cell.
-    pub diag: Split<f32>,
+    /// Crossing count of the edge from each cell to its right neighbour.
+    pub er: Split<u16>,
+    /// Crossing count of the edge from each cell to its lower neighbour.
+    pub ed: Split<u16>,
+    /// Weight of one crossing, `2⁻ˡ`.
+    pub scale: f32,
     zeros: Vec<f32>,
+    zeros16: Vec<u16>,
 }
 
 impl Level {
-    /// A level from its edge weights; the diagonal follows.
-    pub fn new(er: Split<f32>, ed: Split<f32>) -> Self {
-        let (w, h, hw) = (er.w, er.h, er.hw);
-        let mut diag = Split::filled(w, h, 0f32);
-        for c in 0..2 {
-            let o = 1 - c;
-            let (er, ed) = (&er, &ed);
-            if hw == 0 {
-                continue;
-            }
-            diag.c[c]
-                .par_chunks_mut(hw)
-                .enumerate()
-                .with_min_len(rows_per_task(hw))
-                .for_each(|(y, row)| {
-                    let t = shift(c, y);
-                    let (ers, eds, ero) = (er.row(c, y), ed.row(c, y), er.row(o, y));
-                    for (k, d) in row.iter_mut().enumerate() {
-                        let left = if k + t >= 1 { ero[k + t - 1] } else { 0.0 };
-                        let up = if y > 0 { ed.row(o, y - 1)[k] } else { 0.0 };
-                        *d = ers[k] + eds[k] + left + up;
-                    }
-                });
-        }
+    /// A level from its crossing counts and the weight of one crossing.
+    pub fn new(er: Split<u16>, ed: Split<u16>, scale: f32) -> Self {
+        let hw = er.hw;
         Self {
             er,
             ed,
-            diag,
+            scale,
             zeros: vec![0.0; hw],
+            zeros16: vec![0; hw],
         }
     }
 
@@ -302,13 +287,18 @@ impl Level {
     /// The next coarser level (2×2 blocks).
     fn coarsen(&self) -> Level {
         let (er, ed) = (&self.er, &self.ed);
-        coarsen_with(er.h, er.hw, |y0, y1, xc| match y1 {
-            Some(y1) => (
-                er.row(1, y0)[xc] + er.row(0, y1)[xc],
-                ed.row(1, y1)[xc] + ed.row(0, y1)[xc],
-            ),
-            None => (er.row(1, y0)[xc], 0.0),
-        })
+        coarsen_with(
+            er.h,
+            er.hw,
+            COARSE_SCALE * self.scale,
+            |y0, y1, xc| match y1 {
+                Some(y1) => (
+                    er.row(1, y0)[xc].saturating_add(er.row(0, y1)[xc]),
+                    ed.row(1, y1)[xc].saturating_add(ed.row(0, y1)[xc]),
+                ),
+                None => (er.row(1, y0)[xc], 0),
+            },
+        )
     }
 }
 
@@ -329,33 +319,60 @@ impl Op for Level {
         }
         let o = 1 - c;
         let t = shift(c, y);
+        let sc = self.scale;
         let ers = self.er.row(c, y);
         let ero = self.er.row(o, y);
         let eds = self.ed.row(c, y);
         let edu = if y > 0 {
             self.ed.row(o, y - 1)
         } else {
-            &self.zeros[..]
+            &self.zeros16[..]
         };
         let (zu, zr, zd, edu, out) = (&zu[..hw], &zr[..hw], &zd[..hw], &edu[..hw], &mut out[..hw]);
-        let vert = |k: usize| eds[k] * zd[k] + edu[k] * zu[k];
+        let wt = |n: u16| f32::from(n) * sc;
+        let vert = |k: usize| wt(eds[k]) * zd[k] + wt(edu[k]) * zu[k];
         if t == 1 {
             for k in 0..hw - 1 {
-                out[k] = ers[k] * zr[k + 1] + ero[k] * zr[k] + vert(k);
+                out[k] = wt(ers[k]) * zr[k + 1] + wt(ero[k]) * zr[k] + vert(k);
             }
             let k = hw - 1;
-            out[k] = ero[k] * zr[k] + vert(k);
+            out[k] = wt(ero[k]) * zr[k] + vert(k);
         } else {
-            out[0] = ers[0] * zr[0] + vert(0);
+            out[0] = wt(ers[0]) * zr[0] + vert(0);
             for k in 1..hw {
-                out[k] = ers[k] * zr[k] + ero[k - 1] * zr[k - 1] + vert(k);
+                out[k] = wt(ers[k]) * zr[k] + wt(ero[k - 1]) * zr[k - 1] + vert(k);
             }
         }
     }
 
     #[inline(always)]
     fn diag(&self, c: usize, y: usize, out: &mut [f32]) {
-        out.copy_from_slice(self.diag.row(c, y));
+        let hw = self.er.hw;
+        let o = 1 - c;
+        let t = shift(c, y);
+        let (ers, eds, ero) = (self.er.row(c, y), self.ed.row(c, y), self.er.row(o, y));
+        let edu = if y > 0 {
+            self.ed.row(o, y - 1)
+        } else {
+            &self.zeros16[..]
+        };
+        let out = &mut out[..hw];
+        let sum = |a: u16, b: u16, l: u16, u: u16| {
+            (u32::from(a) + u32::from(b) + u32::from(l) + u32::from(u)) as f32 * self.scale
+        };
+        if hw == 0 {
+            return;
+        }
+        if t == 1 {
+            for k in 0..hw {
+                out[k] = sum(ers[k], eds[k], ero[k], edu[k]);
+            }
+        } else {
+            out[0] = sum(ers[0], eds[0], 0, edu[0]);
+            for k in 1..hw {
+                out[k] = sum(ers[k], eds[k], ero[k - 1], edu[k]);
+            }
+        }
     }
 }
 
