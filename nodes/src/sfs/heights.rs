@@ -29,11 +29,11 @@
 //! Measured on the 20 MP bench input (`SFS_BENCH_TIGHT=1` of
 //! `benches/sfs.rs`: exact normals of a smooth surface spanning 1170 px on
 //! an irregular blob), the error against the exact surface is the
-//! discretisation's, RMSE 0.0866 px whatever the tolerance down to 1e-4
-//! (0.08656 px solved to 1e-7, 0.08660 px at 1e-4); the heights differ from
-//! that tight solve by 2.8e-4 px RMS, 1.1e-3 px at most. 1e-5 costs one
-//! more V-cycle for a difference of 4e-5 px; 1e-3 saves one but moves the
-//! heights by up to 0.011 px and the RMSE to 0.0877 px.
+//! discretisation's: RMSE 0.08660 px solved to 1e-7, 0.08664 px at 1e-4
+//! (6 iterations), whose heights differ from the tight solve by 2.8e-4 px
+//! RMS, 1.1e-3 px at most. 1e-5 costs one more iteration for a difference
+//! of 4e-5 px; 1e-3 saves one but moves the heights by up to 0.011 px and
+//! the RMSE to 0.0877 px.
 //!
 //! **Cost.** The build is a few parallel passes: edge bits per pixel, the
 //! components from the runs of pixels linked by right edges (union–find
@@ -689,8 +689,9 @@ impl HeightSystem {
                 .for_each(|(y, row)| {
                     for &(x0, x1, id) in self.ns.row(y) {
                         let s = shift[id as usize];
-                        for x in x0 as usize..x1 as usize {
-                            row[x] = z.get(x, y) - s;
+                        let (x0, x1) = (x0 as usize, x1 as usize);
+                        for (x, o) in (x0..x1).zip(&mut row[x0..x1]) {
+                            *o = z.get(x, y) - s;
                         }
                     }
                 });

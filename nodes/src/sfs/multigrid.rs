@@ -563,7 +563,7 @@ impl NullSpace {
     pub fn at(&self, x: usize, y: usize) -> Option<u32> {
         let r = self.row(y);
         let i = r.partition_point(|&(x0, _, _)| x0 as usize <= x);
-        (i > 0 && (x as usize) < r[i - 1].1 as usize).then(|| r[i - 1].2)
+        (i > 0 && x < r[i - 1].1 as usize).then(|| r[i - 1].2)
     }
 
     /// The entry range of run `(x0, x1)` in row `y` of colour `c`.
@@ -1129,6 +1129,7 @@ fn update_zr(
     let hw = z.hw.max(1);
     let mut rr = 0.0;
     let mut parts: [Vec<Vec<f64>>; 2] = [vec![], vec![]];
+    #[allow(clippy::needless_range_loop)] // `c` indexes z, r, p, ap and parts
     for c in 0..2 {
         let res: Vec<(f64, Vec<f64>)> = z.c[c]
             .par_chunks_mut(hw)
