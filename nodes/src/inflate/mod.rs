@@ -119,10 +119,7 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
                 let mut x = 0;
                 while x < row.len() {
                     let l = row[x];
-                    let end = x + row[x..]
-                        .iter()
-                        .position(|&v| v != l)
-                        .unwrap_or(row.len() - x);
+                    let end = segments::run_end(row, x);
                     let b = &mut acc[dense.index(l)];
                     b[0] = b[0].min(x);
                     b[1] = b[1].min(y);

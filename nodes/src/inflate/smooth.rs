@@ -67,29 +67,21 @@ pub const OUTSIDE: u8 = 255;
 
 impl Crop {
     /// A crop from a membership mask and initial heights.
-    pub fn new(w: usize, h: usize, inside: &[bool], z: Vec<f32>) -> Self {
-        let rows: Vec<CropRow> = (0..h)
-            .into_par_iter()
+    pub fn new(w: usize, h: usize, inside: &[bool], mut z: Vec<f32>) -> Self {
+        let mut outside = vec![OUTSIDE; w * h];
+        let boundary: Vec<Vec<(u32, [u32; 8])>> = outside
+            .par_chunks_mut(w.max(1))
+            .zip(z.par_chunks_mut(w.max(1)))
+            .enumerate()
             .with_min_len(64)
-            .map(|y| crop_row(w, h, inside, y))
-            .collect();
-        let mut outside = Vec::with_capacity(w * h);
-        let mut boundary = Vec::new();
-        for (o, b) in rows {
-            outside.extend_from_slice(&o);
-            boundary.extend_from_slice(&b);
-        }
-        let z = z
-            .into_iter()
-            .zip(&outside)
-            .map(|(v, &o)| if o == OUTSIDE { 0.0 } else { v })
+            .map(|(y, (orow, zrow))| crop_row(w, h, inside, y, orow, zrow))
             .collect();
         Self {
             w,
             h,
             z,
             outside,
-            boundary,
+            boundary: boundary.concat(),
         }
     }
 
@@ -125,11 +117,19 @@ pub fn max_of(values: impl Iterator<Item = f32>) -> f32 {
     lanes.iter().copied().fold(0.0, f32::max)
 }
 
-/// One row of a crop: outside counts, and boundary pixels with their mirrors.
-type CropRow = (Vec<u8>, Vec<(u32, [u32; 8])>);
-
-/// Row `y` of a crop.
-fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> CropRow {
+/// Row `y` of a crop: fills its outside counts (`orow`, initially all
+/// [`OUTSIDE`]), zeroes the heights outside the segment (`zrow`) and returns
+/// its boundary pixels with their mirrors. Interior pixels (all 3×3 inside)
+/// are found by a vectorisable AND of three rows, then of three columns;
+/// only the others take the slow path.
+fn crop_row(
+    w: usize,
+    h: usize,
+    inside: &[bool],
+    y: usize,
+    orow: &mut [u8],
+    zrow: &mut [f32],
+) -> Vec<(u32, [u32; 8])> {
     let at = |x: isize, y: isize| {
         x >= 0
             && y >= 0
@@ -137,21 +137,27 @@ fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> CropRow {
             && (y as usize) < h
             && inside[y as usize * w + x as usize]
     };
-    let mut outside = vec![OUTSIDE; w];
+    let row = |yy: usize| &inside[yy * w..(yy + 1) * w];
+    // Columns whose three rows are all inside (none at the crop's top or bottom).
+    let vert: Vec<bool> = if y > 0 && y + 1 < h {
+        row(y - 1)
+            .iter()
+            .zip(row(y))
+            .zip(row(y + 1))
+            .map(|((&a, &b), &c)| a & b & c)
+            .collect()
+    } else {
+        vec![false; w]
+    };
     let mut boundary = Vec::new();
-    for x in 0..w {
+    for (x, (o, z)) in orow.iter_mut().zip(zrow.iter_mut()).enumerate() {
         if !inside[y * w + x] {
+            *z = 0.0;
             continue;
         }
-        let interior = x > 0
-            && y > 0
-            && x + 1 < w
-            && y + 1 < h
-            && [y - 1, y, y + 1]
-                .iter()
-                .all(|&yy| inside[yy * w + x - 1..yy * w + x + 2].iter().all(|&b| b));
+        let interior = x > 0 && x + 1 < w && vert[x - 1] & vert[x] & vert[x + 1];
         if interior {
-            outside[x] = 0;
+            *o = 0;
             continue;
         }
         let (xi, yi) = (x as isize, y as isize);
@@ -178,10 +184,10 @@ fn crop_row(w: usize, h: usize, inside: &[bool], y: usize) -> CropRow {
                 c += 1;
             }
         }
-        outside[x] = c;
+        *o = c;
         boundary.push(((y * w + x) as u32, mirrors));
     }
-    (outside, boundary)
+    boundary
 }
 
 /// Columns `x0..x1` of row `y` of one pass (`vs`: scratch of at least `x1 − x0 + 2`).
