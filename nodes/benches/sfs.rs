@@ -11,8 +11,8 @@
 //!   floor of the bytes a sweep reads and writes (28 B/px: three normal
 //!   planes read, the shading read, three planes written);
 //! * `heights`: heights from normals (Eq. 16) on a 20 MP masked domain;
-//! * `preview`: the `sfs` node's solve (default mode) at 1/4 scale of a
-//!   20 MP painting (1368×912) after a change of λ or of the light.
+//! * `preview`: the `sfs` node's solve (default mode, and `paper` mode) at
+//!   1/4 scale of a 20 MP painting (1368×912) after a change of λ.
 //!
 //! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first,
 //! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
@@ -25,7 +25,7 @@ mod common;
 use criterion::{Criterion, criterion_group, criterion_main};
 use rilievo_nodes::sfs::heights::{HeightsOptions, heights_from_normals};
 use rilievo_nodes::sfs::unit::{self, UnitState};
-use rilievo_nodes::sfs::{Job, Settings, Shape, sfs};
+use rilievo_nodes::sfs::{Job, Mode, Settings, Shape, sfs};
 use rilievo_nodes::testing::peer_scene_labels as peer_labels;
 use rilievo_nodes::{CancelToken, EvalCtx, Limits, Raster};
 
@@ -370,6 +370,18 @@ fn bench_preview(c: &mut Criterion) {
         b.iter(|| {
             flip = !flip;
             let s = Settings {
+                lambda: if flip { 2.25 } else { 4.0 },
+                ..Settings::default()
+            };
+            sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
+        })
+    });
+    // The literal mode (the one the Tabitha graph uses), same change.
+    g.bench_function("quarter_of_20MP_lambda_change_paper", |b| {
+        b.iter(|| {
+            flip = !flip;
+            let s = Settings {
+                mode: Mode::Paper,
                 lambda: if flip { 2.25 } else { 4.0 },
                 ..Settings::default()
             };

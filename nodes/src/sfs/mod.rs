@@ -15,9 +15,11 @@
 //! * `coupled` (default, [`coupled`]): unit normals with the Eq. 16 term as
 //!   a coupling, alternating normal sweeps and height solves on one energy,
 //!   coarse to fine. It stays accurate at convergence under oblique light.
-//! * `paper` ([`paper`]): the literal unnormalised quadratic, red-black SOR,
-//!   normalised at the end, then Eq. 16 — exact under frontal light, biased
-//!   when the light is oblique.
+//! * `paper` ([`paper`]): the literal unnormalised quadratic, normalised at
+//!   the end, then Eq. 16 — exact under frontal light, biased when the light
+//!   is oblique. Its linear system is solved by multigrid-preconditioned CG
+//!   with the paper's per-pixel update as the red-black smoother (a few
+//!   dozen iterations where SOR needs thousands of sweeps).
 //!
 //! **λ is scale-free.** `|Nᵢ − Nⱼ|²` of a smooth surface scales with the
 //! square of the pixel size, so the same shape at half the resolution needs
@@ -46,6 +48,7 @@
 //! `tolerance_deg` per outer iteration): seconds for a 200 px segment, tens
 //! of seconds for the four objects of a 1368×912 preview; a larger
 //! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
+//! Mode `paper` takes a quarter of a second on that preview.
 
 pub mod coupled;
 pub mod heights;
@@ -405,17 +408,17 @@ pub fn solve_segment(
         let in_d = lev.count();
         let lam = lambda_fine as f32;
         let max = settings.max_iterations;
-        let (sweeps, last) = paper::solve(
+        let mg = paper::solve_multigrid(
             &prep.field,
             &mut n,
             lam,
             light,
-            settings.tolerance_deg,
             max,
             in_d,
-            // Progress (and cancellation) before every sweep.
-            |s| check(s as f32 / max as f32 * 0.9),
+            // Progress (and cancellation) before every CG iteration.
+            |s| check((s as f32 / 30.0).min(0.9)),
         )?;
+        let (sweeps, last) = (mg.iterations, mg.change_deg);
         let e_paper = paper::energy(&prep.field, &n, lam, light);
         // Normalise, then Eq. 16 from Z_rough.
         for c in 0..2 {
@@ -857,7 +860,8 @@ const PARAMS: &[ParamSpec] = &[
             max: 1_000_000,
             unit: "",
         },
-        doc: "most iterations per pyramid level (coupled: outer iterations; paper: SOR sweeps)",
+        doc: "most iterations per pyramid level (coupled: outer iterations; paper: CG \
+              iterations per normal component)",
     },
     ParamSpec {
         name: "tolerance_deg",
@@ -867,7 +871,8 @@ const PARAMS: &[ParamSpec] = &[
             max: 10.0,
             unit: "deg",
         },
-        doc: "stop when the mean change of the normals over one iteration is below this",
+        doc: "coupled: stop when the mean change of the normals over one outer iteration is \
+              below this (paper solves to a relative residual of 1e-6)",
     },
 ];
 
@@ -1107,8 +1112,9 @@ fn stats(out: Outputs, report: &Report, settings: &Settings) -> Outputs {
                           iterations are outer iterations (2 red-black normal sweeps + 1 height solve)"
         }
         Mode::Paper => {
-            "paper: literal unnormalised Eq. 11, red-black SOR (ω = 1.9), normalised at \
-                        the end; energy is Eq. 11 before normalising; iterations are SOR sweeps"
+            "paper: literal unnormalised Eq. 11 (its per-pixel update as the red-black smoother \
+                        of multigrid-preconditioned CG), normalised at the end; energy is Eq. 11 \
+                        before normalising; iterations are CG iterations (3 components)"
         }
     };
     out.with_stat("iterations", Stat::Int(fine_iters as i64))

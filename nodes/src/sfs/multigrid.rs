@@ -48,6 +48,8 @@ pub struct Level {
     pub diag: Split<f32>,
     /// `1 / Σ weights` of each cell, 0 for a cell without edges.
     pub inv_diag: Split<f32>,
+    /// The diagonal term of each cell, if any (see [`Level::with_mass`]).
+    mass: Option<Split<f32>>,
     zeros: Vec<f32>,
 }
 
@@ -112,6 +114,28 @@ fn row_neighbours(lev: &Level, c: usize, y: usize, zo: &[f32], mut f: impl FnMut
 }
 
 impl Level {
+    /// A level of `(A z)ᵢ = mᵢ zᵢ + Σⱼ wᵢⱼ (zᵢ − zⱼ)`: the graph Laplacian plus
+    /// a non-negative diagonal `mass` (a screened Poisson operator, or
+    /// Dirichlet neighbours eliminated into the diagonal). A cell with
+    /// neither edges nor mass is inactive. Coarse levels sum the mass of
+    /// their 2×2 blocks (the Galerkin operator of piecewise-constant
+    /// prolongation).
+    pub fn with_mass(er: Split<f32>, ed: Split<f32>, mass: Split<f32>) -> Self {
+        let mut lev = Self::new(er, ed);
+        for c in 0..2 {
+            lev.diag.c[c]
+                .iter_mut()
+                .zip(&mut lev.inv_diag.c[c])
+                .zip(&mass.c[c])
+                .for_each(|((d, inv), &m)| {
+                    *d += m;
+                    *inv = if *d > 0.0 { 1.0 / *d } else { 0.0 };
+                });
+        }
+        lev.mass = Some(mass);
+        lev
+    }
+
     /// A level from its edge weights; the diagonal follows.
     pub fn new(er: Split<f32>, ed: Split<f32>) -> Self {
         let (w, h, hw) = (er.w, er.h, er.hw);
@@ -147,6 +171,7 @@ impl Level {
             ed,
             diag,
             inv_diag,
+            mass: None,
             zeros: vec![0.0; hw],
         }
     }
@@ -178,7 +203,14 @@ impl Level {
                 ed.set(xc, yc, COARSE_SCALE * d);
             }
         }
-        Level::new(er, ed)
+        match &self.mass {
+            None => Level::new(er, ed),
+            Some(m) => {
+                let mut mc = Split::filled(wc, hc, 0f32);
+                restrict(m, &mut mc);
+                Level::with_mass(er, ed, mc)
+            }
+        }
     }
 
     /// One Gauss–Seidel half-sweep over colour `c`: `z = (b + Σ w z_j) / Σ w`.

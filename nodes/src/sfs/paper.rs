@@ -8,10 +8,25 @@
 //! Exact when the light is frontal; with oblique light its normalised
 //! minimiser is biased (SPEC §5.12: 9–28° on a sphere lit 15–45° off axis),
 //! which is why it is not the default.
+//!
+//! **Multigrid.** SOR alone needs thousands of sweeps at oblique light (the
+//! low frequencies of the smoothness term), so the node solves the same
+//! system by multigrid ([`solve_multigrid`]). In an orthonormal basis
+//! `(L̂, e₂, e₃)` the system decouples (`L Lᵀ` only acts along `L̂`, the
+//! smoothness term is rotation invariant): the component along the light
+//! solves the screened Poisson equation `(1 + λdᵢ) uᵢ − λ Σⱼ uⱼ = Yᵢ`, the
+//! two across it the discrete Laplace equation `dᵢ uᵢ − Σⱼ uⱼ = 0`, all
+//! three with the fixed pixels (Eqs. 13–15) as Dirichlet values. Each is a
+//! weighted graph Laplacian plus a diagonal, solved by conjugate gradients
+//! preconditioned by a multigrid V-cycle ([`super::multigrid`]) whose
+//! smoother, red-black Gauss–Seidel, *is* the closed-form per-pixel update
+//! above (with `ω = 1`) written in that basis. [`solve`] keeps the literal
+//! SOR iteration for comparison (tested to reach the same normals).
 
 use rayon::prelude::*;
 
 use super::coupled::{FREE, Field, IN_D};
+use super::multigrid::{Level, Multigrid};
 use super::split::{Split, shift};
 use crate::node::NodeError;
 
@@ -149,6 +164,134 @@ pub fn solve(
         }
     }
     Ok((max_sweeps, last))
+}
+
+/// An orthonormal basis whose first vector is `l` (unit).
+fn basis(l: [f32; 3]) -> [[f32; 3]; 3] {
+    let cross = |a: [f32; 3], b: [f32; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    // The axis least aligned with l gives a well-conditioned second vector.
+    let axis = if l[0].abs() <= l[1].abs() && l[0].abs() <= l[2].abs() {
+        [1.0, 0.0, 0.0]
+    } else if l[1].abs() <= l[2].abs() {
+        [0.0, 1.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    let e2 = cross(l, axis);
+    let n2 = (e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2]).sqrt();
+    let e2 = e2.map(|c| c / n2);
+    [l, e2, cross(l, e2)]
+}
+
+/// How a multigrid solve went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MultigridReport {
+    /// Conjugate-gradient iterations, summed over the three components.
+    pub iterations: usize,
+    /// Largest final relative residual of the three.
+    pub relative_residual: f64,
+    /// Mean change of the (unnormalised) normals over D from the start, degrees (chord).
+    pub change_deg: f64,
+}
+
+/// Relative residual at which a component's solve stops.
+pub const MG_TOLERANCE: f64 = 1e-6;
+
+/// The minimiser of Eq. 11 under the fixed pixels of `field`, by multigrid
+/// (see the module doc); `n` holds the fixed normals and the start, and
+/// receives the solution. At most `max_iterations` CG iterations per
+/// component; `check` runs before each (progress, cancellation).
+pub fn solve_multigrid(
+    field: &Field,
+    n: &mut Split<[f32; 3]>,
+    lambda: f32,
+    light: [f32; 3],
+    max_iterations: usize,
+    in_d: usize,
+    mut check: impl FnMut(usize) -> Result<(), NodeError>,
+) -> Result<MultigridReport, NodeError> {
+    let (w, h) = (field.y.w, field.y.h);
+    let free = |x: usize, y: usize| field.flags.get(x, y) & FREE != 0;
+    let edge = |x: usize, y: usize, x2: usize, y2: usize| {
+        f32::from(u8::from(x2 < w && y2 < h && free(x, y) && free(x2, y2)))
+    };
+    // In units of λ: edges 1 between free pixels, the data term 1/λ on the
+    // light component, fixed neighbours as Dirichlet values.
+    let er = Split::from_fn(w, h, 0.0, |x, y| edge(x, y, x + 1, y));
+    let ed = Split::from_fn(w, h, 0.0, |x, y| edge(x, y, x, y + 1));
+    let fixed_neighbours = |x: usize, y: usize| -> ([f32; 3], f32) {
+        let (mut s, mut k) = ([0f32; 3], 0f32);
+        let (xi, yi) = (x as isize, y as isize);
+        for (dx, dy) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
+            let (x2, y2) = (xi + dx, yi + dy);
+            if x2 < 0 || y2 < 0 || x2 as usize >= w || y2 as usize >= h {
+                continue;
+            }
+            let (x2, y2) = (x2 as usize, y2 as usize);
+            if !free(x2, y2) {
+                let v = n.get(x2, y2);
+                (0..3).for_each(|i| s[i] += v[i]);
+                k += 1.0;
+            }
+        }
+        (s, k)
+    };
+    let e = basis(light);
+    let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let inv_lambda = 1.0 / lambda;
+    let start = n.clone();
+    let mut u: [Split<f32>; 3] = std::array::from_fn(|_| Split::filled(w, h, 0f32));
+    let mut rep = MultigridReport::default();
+    for comp in 0..3 {
+        let data = if comp == 0 { inv_lambda } else { 0.0 };
+        let mut mass = Split::filled(w, h, 0f32);
+        let mut b = Split::filled(w, h, 0f32);
+        for y in 0..h {
+            for x in 0..w {
+                if !free(x, y) {
+                    continue;
+                }
+                let (s, k) = fixed_neighbours(x, y);
+                let in_d = field.flags.get(x, y) & IN_D != 0;
+                let d = if in_d { data } else { 0.0 };
+                mass.set(x, y, k + d);
+                let y_data = if in_d && comp == 0 {
+                    field.y.get(x, y) * inv_lambda
+                } else {
+                    0.0
+                };
+                b.set(x, y, dot(s, e[comp]) + y_data);
+                u[comp].set(x, y, dot(start.get(x, y), e[comp]));
+            }
+        }
+        let mut mg = Multigrid::new(Level::with_mass(er.clone(), ed.clone(), mass));
+        let r = mg.solve(&b, &mut u[comp], MG_TOLERANCE, max_iterations, &mut check)?;
+        rep.iterations += r.iterations;
+        rep.relative_residual = rep.relative_residual.max(r.relative_residual);
+    }
+    let mut change = 0f64;
+    for y in 0..h {
+        for x in 0..w {
+            if !free(x, y) {
+                continue;
+            }
+            let c = [u[0].get(x, y), u[1].get(x, y), u[2].get(x, y)];
+            let v: [f32; 3] =
+                std::array::from_fn(|i| c[0] * e[0][i] + c[1] * e[1][i] + c[2] * e[2][i]);
+            let o = start.get(x, y);
+            let d = [v[0] - o[0], v[1] - o[1], v[2] - o[2]];
+            change += f64::from(dot(d, d).sqrt());
+            n.set(x, y, v);
+        }
+    }
+    rep.change_deg = change * 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
+    Ok(rep)
 }
 
 /// Normalises with `n_z ≥ 0` (a zero vector becomes `(0, 0, 1)`).

@@ -665,3 +665,54 @@ fn progress_runs_every_iteration_and_cancelling_mid_solve_stops_at_once() {
         assert_eq!(calls.load(Ordering::Relaxed), 5, "{mode:?}");
     }
 }
+
+/// The multigrid solve of mode `paper` and the literal SOR iteration, run to
+/// a tight tolerance, reach the same normals (they solve one linear system);
+/// multigrid in a few dozen CG iterations, SOR in hundreds of sweeps.
+#[test]
+fn paper_multigrid_reaches_the_normals_of_converged_sor() {
+    let case = sphere_case(64, 64.0 * 0.44, light_deg(30.0, 30.0));
+    let zr = z_rough_of(&case.labels);
+    let (lev, _) = segment_level(&case.y, &case.labels, &zr, 1, [0, 0, 64, 64], 1);
+    let prep = prepare(&lev, case.light, Shape::Convex, 0.999, &[]).unwrap();
+    let radius = lev.radius.max(0.5);
+    let z0: Vec<f32> = lev.z_rough.iter().map(|&v| v * radius).collect();
+    let pq = gradients_from_heights(lev.w, lev.h, &lev.in_d, &z0);
+    let start = state_from(&lev, &prep.sets, &pq).n;
+    let lam = (DEFAULT_LAMBDA * (f64::from(radius) / 100.0).powi(2)) as f32;
+    let in_d = lev.count();
+
+    let mut sor = start.clone();
+    let (sweeps, _) = paper::solve(
+        &prep.field,
+        &mut sor,
+        lam,
+        case.light,
+        1e-6,
+        20_000,
+        in_d,
+        |_| Ok(()),
+    )
+    .unwrap();
+    let mut mg = start.clone();
+    let rep = paper::solve_multigrid(&prep.field, &mut mg, lam, case.light, 200, in_d, |_| Ok(()))
+        .unwrap();
+    let (mut worst, mut sum) = (0f64, 0f64);
+    for (a, b) in sor.to_row_major().iter().zip(mg.to_row_major()) {
+        let d = angle(paper::normalise(*a), paper::normalise(b));
+        worst = worst.max(d);
+        sum += d;
+    }
+    let mean = sum / (lev.w * lev.h) as f64;
+    eprintln!(
+        "paper: SOR {sweeps} sweeps, multigrid {} CG iterations (residual {:.1e}); normals differ \
+         by {mean:.4}° on average, {worst:.3}° at most",
+        rep.iterations, rep.relative_residual
+    );
+    assert!(rep.relative_residual <= paper::MG_TOLERANCE, "{rep:?}");
+    assert!(
+        rep.iterations < 100 && sweeps > 3 * rep.iterations,
+        "{rep:?} vs {sweeps}"
+    );
+    assert!(mean < 0.01 && worst < 0.1, "mean {mean}° worst {worst}°");
+}
