@@ -94,8 +94,10 @@ fn row_update(
         let a2 = (bb - c2).max(0.0);
         let mut mu = (bb.sqrt() - s2).max(a2.sqrt()).max(1e-12);
         for _ in 0..NEWTON {
-            let u = 1.0 / mu;
-            let v = 1.0 / (s2 + mu);
+            // 1/μ and 1/(|L|² + μ) from one division.
+            let m = s2 + mu;
+            let r = 1.0 / (mu * m);
+            let (u, v) = (m * r, mu * r);
             let (u2, v2) = (u * u, v * v);
             let phi = a2 * u2 + c2 * v2 - 1.0;
             let dphi = 2.0 * (a2 * u2 * u + c2 * v2 * v);
