@@ -26,7 +26,7 @@
 use rayon::prelude::*;
 
 use super::coupled::{FREE, Field, IN_D};
-use super::multigrid::{Level, Multigrid};
+use super::multigrid::{DOWN, Fine, LEFT, Multigrid, RIGHT, UP};
 use super::split::{Split, shift};
 use crate::node::NodeError;
 
@@ -218,13 +218,18 @@ pub fn solve_multigrid(
 ) -> Result<MultigridReport, NodeError> {
     let (w, h) = (field.y.w, field.y.h);
     let free = |x: usize, y: usize| field.flags.get(x, y) & FREE != 0;
-    let edge = |x: usize, y: usize, x2: usize, y2: usize| {
-        f32::from(u8::from(x2 < w && y2 < h && free(x, y) && free(x2, y2)))
-    };
     // In units of λ: edges 1 between free pixels, the data term 1/λ on the
     // light component, fixed neighbours as Dirichlet values.
-    let er = Split::from_fn(w, h, 0.0, |x, y| edge(x, y, x + 1, y));
-    let ed = Split::from_fn(w, h, 0.0, |x, y| edge(x, y, x, y + 1));
+    let code = Split::from_fn(w, h, 0u8, |x, y| {
+        if !free(x, y) {
+            return 0;
+        }
+        let bit = |ok: bool, b: u8| if ok { b } else { 0 };
+        bit(x + 1 < w && free(x + 1, y), RIGHT)
+            | bit(y + 1 < h && free(x, y + 1), DOWN)
+            | bit(x > 0 && free(x - 1, y), LEFT)
+            | bit(y > 0 && free(x, y - 1), UP)
+    });
     let fixed_neighbours = |x: usize, y: usize| -> ([f32; 3], f32) {
         let (mut s, mut k) = ([0f32; 3], 0f32);
         let (xi, yi) = (x as isize, y as isize);
@@ -270,7 +275,7 @@ pub fn solve_multigrid(
                 u[comp].set(x, y, dot(start.get(x, y), e[comp]));
             }
         }
-        let mut mg = Multigrid::new(Level::with_mass(er.clone(), ed.clone(), mass));
+        let mut mg = Multigrid::new(Fine::with_mass(code.clone(), mass));
         let r = mg.solve(&b, &mut u[comp], MG_TOLERANCE, max_iterations, &mut check)?;
         rep.iterations += r.iterations;
         rep.relative_residual = rep.relative_residual.max(r.relative_residual);
