@@ -123,6 +123,8 @@ trait Op: Sync {
 pub struct Fine {
     /// Edge bits of every cell (0 for padding and cells without edges).
     pub code: Split<u8>,
+    /// The diagonal term of each cell, if any (see [`Fine::with_mass`]).
+    mass: Option<Split<f32>>,
     zeros: Vec<f32>,
 }
 
@@ -134,7 +136,21 @@ impl Fine {
         let hw = code.hw;
         Self {
             code,
+            mass: None,
             zeros: vec![0.0; hw],
+        }
+    }
+
+    /// The fine level of `(A z)ᵢ = mᵢ zᵢ + Σⱼ (zᵢ − zⱼ)`: the graph Laplacian
+    /// of `code` plus a non-negative diagonal `mass` (a screened Poisson
+    /// operator, or Dirichlet neighbours eliminated into the diagonal). A
+    /// cell with neither edges nor mass is inactive. Coarse levels sum the
+    /// mass of their 2×2 blocks (the Galerkin operator of piecewise-constant
+    /// prolongation, consistent with the halved edge weights).
+    pub fn with_mass(code: Split<u8>, mass: Split<f32>) -> Self {
+        Self {
+            mass: Some(mass),
+            ..Self::new(code)
         }
     }
 
@@ -147,7 +163,7 @@ impl Fine {
     fn coarsen(&self) -> Level {
         let code = &self.code;
         let bit = move |c: usize, y: usize, k: usize, b: u8| u16::from(code.row(c, y)[k] & b != 0);
-        coarsen_with(code.h, code.hw, COARSE_SCALE, |y0, y1, xc| {
+        let coarse = coarsen_with(code.h, code.hw, COARSE_SCALE, |y0, y1, xc| {
             // Crossing to the right: fine (2X+1, 2Y) black row y0, (2X+1, 2Y+1) red row y1.
             // Crossing down: fine (2X, 2Y+1) black and (2X+1, 2Y+1) red, row y1.
             match y1 {
@@ -157,8 +173,22 @@ impl Fine {
                 ),
                 None => (bit(1, y0, xc, RIGHT), 0),
             }
-        })
+        });
+        coarse.with_mass(self.mass.as_ref().map(sum_blocks))
     }
+}
+
+/// The sums of the 2×2 blocks of `fine` (a plane of the next coarser level).
+fn sum_blocks(fine: &Split<f32>) -> Split<f32> {
+    let (w, h) = (fine.w, fine.h);
+    let mut coarse = Split::filled(w.div_ceil(2), h.div_ceil(2), 0f32);
+    for y in 0..h {
+        for x in 0..w {
+            let v = coarse.get(x / 2, y / 2) + fine.get(x, y);
+            coarse.set(x / 2, y / 2, v);
+        }
+    }
+    coarse
 }
 
 /// A coarse level of a `h`-row grid with `hw` entries per colour row:
@@ -246,14 +276,18 @@ impl Op for Fine {
         for (d, &cd) in out.iter_mut().zip(self.code.row(c, y)) {
             *d = degree(cd);
         }
+        if let Some(m) = &self.mass {
+            out.iter_mut().zip(m.row(c, y)).for_each(|(d, &m)| *d += m);
+        }
     }
 }
 
 /// A coarse level. Level `l`'s edge weights are `n·2⁻ˡ` with `n` the number
 /// of fine edges crossing between the two blocks (at most `2ˡ`), so they
 /// are stored as the integers `n` (2 bytes) and the diagonal is summed on
-/// the fly: a third of the bytes of `f32` weights and diagonal, the same
-/// values bit for bit (sums of small dyadic numbers are exact in `f32`).
+/// the fly (plus the mass, if any): a third of the bytes of `f32` weights
+/// and diagonal, the same values bit for bit (sums of small dyadic numbers
+/// are exact in `f32`).
 #[derive(Clone, Debug)]
 pub struct Level {
     /// Crossing count of the edge from each cell to its right neighbour.
@@ -262,6 +296,8 @@ pub struct Level {
     pub ed: Split<u16>,
     /// Weight of one crossing, `2⁻ˡ`.
     pub scale: f32,
+    /// The diagonal term of each cell, if any (see [`Fine::with_mass`]).
+    mass: Option<Split<f32>>,
     zeros: Vec<f32>,
     zeros16: Vec<u16>,
 }
@@ -274,9 +310,16 @@ impl Level {
             er,
             ed,
             scale,
+            mass: None,
             zeros: vec![0.0; hw],
             zeros16: vec![0; hw],
         }
+    }
+
+    /// This level with a diagonal term added (`None`: unchanged).
+    fn with_mass(mut self, mass: Option<Split<f32>>) -> Self {
+        self.mass = mass;
+        self
     }
 
     /// Width and height.
@@ -299,6 +342,7 @@ impl Level {
                 None => (er.row(1, y0)[xc], 0),
             },
         )
+        .with_mass(self.mass.as_ref().map(sum_blocks))
     }
 }
 
@@ -372,6 +416,9 @@ impl Op for Level {
             for k in 1..hw {
                 out[k] = sum(ers[k], eds[k], ero[k - 1], edu[k]);
             }
+        }
+        if let Some(m) = &self.mass {
+            out.iter_mut().zip(m.row(c, y)).for_each(|(d, &m)| *d += m);
         }
     }
 }
