@@ -451,29 +451,24 @@ fn bench_preview(c: &mut Criterion) {
             }
         }
     }
+    // The default mode, and the literal one (which the Tabitha graph uses).
     let mut flip = false;
-    g.bench_function("quarter_of_20MP_lambda_change", |b| {
-        b.iter(|| {
-            flip = !flip;
-            let s = Settings {
-                lambda: if flip { 2.25 } else { 4.0 },
-                ..Settings::default()
-            };
-            sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
-        })
-    });
-    // The literal mode (the one the Tabitha graph uses), same change.
-    g.bench_function("quarter_of_20MP_lambda_change_paper", |b| {
-        b.iter(|| {
-            flip = !flip;
-            let s = Settings {
-                mode: Mode::Paper,
-                lambda: if flip { 2.25 } else { 4.0 },
-                ..Settings::default()
-            };
-            sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
-        })
-    });
+    for (name, mode) in [
+        ("quarter_of_20MP_lambda_change", Mode::Coupled),
+        ("quarter_of_20MP_lambda_change_paper", Mode::Paper),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                flip = !flip;
+                let s = Settings {
+                    mode,
+                    lambda: if flip { 2.25 } else { 4.0 },
+                    ..Settings::default()
+                };
+                sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
+            })
+        });
+    }
     g.finish();
 }
 

@@ -71,11 +71,12 @@ fn bin(v: f32, bins: usize) -> usize {
 /// Rows of the sample that brackets the wanted ranks: every `SAMPLE_STRIDE`-th.
 const SAMPLE_STRIDE: usize = 8;
 
-/// The histogram of every segment over the rows `y % stride == 0`, `bins`
-/// bins per dense index. Runs of pixels in the same slot are counted in a
-/// register (smooth images have long runs).
-fn histograms(g: &[f32], dense: &Dense, w: usize, stride: usize, bins: usize) -> Vec<u32> {
+/// The histogram of every segment over the sample rows
+/// (`y % SAMPLE_STRIDE == 0`), `bins` bins per dense index. Runs of pixels
+/// in the same slot are counted in a register (smooth images have long runs).
+fn sample_histograms(g: &[f32], dense: &Dense, w: usize, bins: usize) -> Vec<u32> {
     let n = dense.count * bins;
+    let stride = SAMPLE_STRIDE;
     let rows = CHUNK.div_ceil(w.max(1)).max(1) * stride;
     g.par_chunks(rows * w.max(1))
         .zip(dense.pixels.par_chunks(rows * w.max(1)))
@@ -312,7 +313,7 @@ fn percentiles_counting_misses(
         let b1 = (bin_of_rank(h, r1).unwrap_or(bins - 1) + 1).min(bins - 1);
         (b0 as u32, b1 as u32)
     };
-    let sample = histograms(g, &dense, w, SAMPLE_STRIDE, bins);
+    let sample = sample_histograms(g, &dense, w, bins);
     let (lo, hi): (Vec<u32>, Vec<u32>) = (0..n_idx)
         .map(|i| match i {
             0 => (u32::MAX, 0),
@@ -543,6 +544,18 @@ mod tests {
         a + (b - a) * (pos - k as f64)
     }
 
+    /// The percentile of one segment's values, by sorting them.
+    fn segment_percentile_sorted(gray: &Raster<f32>, labels: &Labels, label: u32, p: f64) -> f64 {
+        let vals: Vec<f32> = gray
+            .data()
+            .iter()
+            .zip(labels.raster.data())
+            .filter(|(_, l)| **l == label)
+            .map(|(v, _)| *v)
+            .collect();
+        percentile_sorted(vals, p)
+    }
+
     fn lcg(s: &mut u32) -> f32 {
         *s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
         (*s >> 8) as f32 / (1u32 << 24) as f32
@@ -586,14 +599,7 @@ mod tests {
         for p in [0.0, 37.5, 95.0, 99.0, 100.0] {
             let got = segment_percentiles(&gray, &labels, p);
             for (i, seg) in labels.segments.iter().enumerate() {
-                let vals: Vec<f32> = gray
-                    .data()
-                    .iter()
-                    .zip(labels.raster.data())
-                    .filter(|(_, l)| **l == seg.label)
-                    .map(|(v, _)| *v)
-                    .collect();
-                let want = percentile_sorted(vals, p);
+                let want = segment_percentile_sorted(&gray, &labels, seg.label, p);
                 let g = got[i].unwrap();
                 assert!(
                     (g - want).abs() <= 1e-12 * want.abs().max(1.0),
@@ -627,14 +633,7 @@ mod tests {
             let (got, missed) = percentiles_counting_misses(gray, &labels, p);
             assert_eq!(missed > 0, should_miss, "p{p}: {missed} missed");
             for (i, seg) in labels.segments.iter().enumerate() {
-                let vals: Vec<f32> = gray
-                    .data()
-                    .iter()
-                    .zip(labels.raster.data())
-                    .filter(|(_, l)| **l == seg.label)
-                    .map(|(v, _)| *v)
-                    .collect();
-                let want = percentile_sorted(vals, p);
+                let want = segment_percentile_sorted(gray, &labels, seg.label, p);
                 assert_eq!(got[i], Some(want), "p{p} {}", seg.name);
             }
         }

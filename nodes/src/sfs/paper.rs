@@ -213,7 +213,7 @@ pub fn solve_multigrid(
     lambda: f32,
     light: [f32; 3],
     max_iterations: usize,
-    in_d: usize,
+    in_d_count: usize,
     mut check: impl FnMut(usize) -> Result<(), NodeError>,
 ) -> Result<MultigridReport, NodeError> {
     let (w, h) = (field.y.w, field.y.h);
@@ -230,52 +230,67 @@ pub fn solve_multigrid(
             | bit(x > 0 && free(x - 1, y), LEFT)
             | bit(y > 0 && free(x, y - 1), UP)
     });
-    let fixed_neighbours = |x: usize, y: usize| -> ([f32; 3], f32) {
-        let (mut s, mut k) = ([0f32; 3], 0f32);
-        let (xi, yi) = (x as isize, y as isize);
-        for (dx, dy) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
-            let (x2, y2) = (xi + dx, yi + dy);
-            if x2 < 0 || y2 < 0 || x2 as usize >= w || y2 as usize >= h {
+    // Per free pixel: the sum and the number of its fixed 4-neighbours.
+    let mut fixed = Split::filled(w, h, ([0f32; 3], 0f32));
+    for y in 0..h {
+        for x in 0..w {
+            if !free(x, y) {
                 continue;
             }
-            let (x2, y2) = (x2 as usize, y2 as usize);
-            if !free(x2, y2) {
-                let v = n.get(x2, y2);
-                (0..3).for_each(|i| s[i] += v[i]);
-                k += 1.0;
+            let (mut s, mut k) = ([0f32; 3], 0f32);
+            let (xi, yi) = (x as isize, y as isize);
+            for (dx, dy) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
+                let (x2, y2) = (xi + dx, yi + dy);
+                if x2 < 0 || y2 < 0 || x2 as usize >= w || y2 as usize >= h {
+                    continue;
+                }
+                let (x2, y2) = (x2 as usize, y2 as usize);
+                if !free(x2, y2) {
+                    let v = n.get(x2, y2);
+                    (0..3).for_each(|i| s[i] += v[i]);
+                    k += 1.0;
+                }
             }
+            fixed.set(x, y, (s, k));
         }
-        (s, k)
+    }
+    let in_d = |x: usize, y: usize| field.flags.get(x, y) & IN_D != 0;
+    let inv_lambda = 1.0 / lambda;
+    // Along the light the data term adds 1/λ to the diagonal; the two
+    // components across it share one operator.
+    let mass = |data: f32| {
+        Split::from_fn(w, h, 0.0, |x, y| {
+            let d = if in_d(x, y) { data } else { 0.0 };
+            if free(x, y) {
+                fixed.get(x, y).1 + d
+            } else {
+                0.0
+            }
+        })
     };
+    let mut along = Multigrid::new(Fine::with_mass(code.clone(), mass(inv_lambda)));
+    let mut across = Multigrid::new(Fine::with_mass(code, mass(0.0)));
     let e = basis(light);
     let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let inv_lambda = 1.0 / lambda;
-    let start = n.clone();
     let mut u: [Split<f32>; 3] = std::array::from_fn(|_| Split::filled(w, h, 0f32));
     let mut rep = MultigridReport::default();
     for comp in 0..3 {
-        let data = if comp == 0 { inv_lambda } else { 0.0 };
-        let mut mass = Split::filled(w, h, 0f32);
         let mut b = Split::filled(w, h, 0f32);
         for y in 0..h {
             for x in 0..w {
                 if !free(x, y) {
                     continue;
                 }
-                let (s, k) = fixed_neighbours(x, y);
-                let in_d = field.flags.get(x, y) & IN_D != 0;
-                let d = if in_d { data } else { 0.0 };
-                mass.set(x, y, k + d);
-                let y_data = if in_d && comp == 0 {
+                let y_data = if comp == 0 && in_d(x, y) {
                     field.y.get(x, y) * inv_lambda
                 } else {
                     0.0
                 };
-                b.set(x, y, dot(s, e[comp]) + y_data);
-                u[comp].set(x, y, dot(start.get(x, y), e[comp]));
+                b.set(x, y, dot(fixed.get(x, y).0, e[comp]) + y_data);
+                u[comp].set(x, y, dot(n.get(x, y), e[comp]));
             }
         }
-        let mut mg = Multigrid::new(Fine::with_mass(code.clone(), mass));
+        let mg = if comp == 0 { &mut along } else { &mut across };
         let r = mg.solve(&b, &mut u[comp], MG_TOLERANCE, max_iterations, &mut check)?;
         rep.iterations += r.iterations;
         rep.relative_residual = rep.relative_residual.max(r.relative_residual);
@@ -289,13 +304,13 @@ pub fn solve_multigrid(
             let c = [u[0].get(x, y), u[1].get(x, y), u[2].get(x, y)];
             let v: [f32; 3] =
                 std::array::from_fn(|i| c[0] * e[0][i] + c[1] * e[1][i] + c[2] * e[2][i]);
-            let o = start.get(x, y);
+            let o = n.get(x, y);
             let d = [v[0] - o[0], v[1] - o[1], v[2] - o[2]];
             change += f64::from(dot(d, d).sqrt());
             n.set(x, y, v);
         }
     }
-    rep.change_deg = change * 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
+    rep.change_deg = change * 180.0 / std::f64::consts::PI / in_d_count.max(1) as f64;
     Ok(rep)
 }
 
