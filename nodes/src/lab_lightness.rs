@@ -149,9 +149,11 @@ fn lightness_fast(y: f32) -> f32 {
 /// Converts luminances to `L*/100` in place; compiled for AVX2/FMA and
 /// AVX-512 too and dispatched at run time (the results are bit-identical:
 /// only the vector width changes, not the operations).
+// The first target the CPU has wins (multiversion checks them in order):
+// the widest comes first.
 #[multiversion::multiversion(targets(
-    "x86_64+avx2+fma",
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
 ))]
 fn lightness_in_place(values: &mut [f32]) {
     for v in values.iter_mut() {

@@ -62,9 +62,11 @@ impl UnitState {
 
 /// One colour's row: the exact unit minimiser of every pixel.
 #[allow(clippy::too_many_arguments)]
+// The first target the CPU has wins (multiversion checks them in order):
+// the widest comes first.
 #[multiversion::multiversion(targets(
-    "x86_64+avx2+fma",
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
 ))]
 fn row_update(
     out: [&mut [f32]; 3],
