@@ -96,14 +96,14 @@ fn row_update(
         let a2 = (bb - c2).max(0.0);
         let mut mu = (bb.sqrt() - s2).max(a2.sqrt()).max(1e-12);
         for _ in 0..NEWTON {
-            // 1/μ and 1/(|L|² + μ) from one division.
+            // φ = a²/μ² + c²/m² − 1 and φ' = −2(a²/μ³ + c²/m³), m = |L|² + μ:
+            // the step −φ/φ' with both multiplied by μ³m³, one division.
             let m = s2 + mu;
-            let r = 1.0 / (mu * m);
-            let (u, v) = (m * r, mu * r);
-            let (u2, v2) = (u * u, v * v);
-            let phi = a2 * u2 + c2 * v2 - 1.0;
-            let dphi = 2.0 * (a2 * u2 * u + c2 * v2 * v);
-            mu += phi / dphi.max(1e-30);
+            let (mu2, m2) = (mu * mu, m * m);
+            let (mu3, m3) = (mu2 * mu, m2 * m);
+            let num = a2 * mu * m3 + c2 * mu3 * m - mu3 * m3;
+            let den = 2.0 * (a2 * m3 + c2 * mu3);
+            mu += num / den.max(1e-30);
         }
         let k = (b[0] * light[0] + b[1] * light[1] + b[2] * light[2]) / (s2 + mu);
         let v = [
