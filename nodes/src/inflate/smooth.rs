@@ -57,10 +57,28 @@ pub struct Crop {
     pub z: Vec<f32>,
     /// Per pixel: [`OUTSIDE`], or the number (0–8) of its 3×3 neighbours outside the segment.
     pub outside: Vec<u8>,
-    /// Pixels with a neighbour outside: index, and for each outside neighbour
-    /// the pixel whose height mirrors it (`u32::MAX` pads the list).
-    boundary: Vec<(u32, [u32; 8])>,
+    /// Pixels with a neighbour outside, row by row (see [`Edge`]).
+    edges: Vec<Edge>,
+    /// Row `y`'s edges are `edges[edge_rows[y]..edge_rows[y + 1]]`.
+    edge_rows: Vec<u32>,
 }
+
+/// A pixel with a 3×3 neighbour outside the segment: its column and, for
+/// each outside neighbour in window order, the pixel whose height mirrors it
+/// across the crack ([`SELF`], [`LEFT`], [`RIGHT`], [`UP`] or [`DOWN`] of it).
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    x: u32,
+    /// [`PAD`] after the last one.
+    mirrors: [u8; 8],
+}
+
+const SELF: u8 = 0;
+const LEFT: u8 = 1;
+const RIGHT: u8 = 2;
+const UP: u8 = 3;
+const DOWN: u8 = 4;
+const PAD: u8 = 5;
 
 /// Marks a pixel that does not belong to the crop's segment.
 pub const OUTSIDE: u8 = 255;
@@ -69,19 +87,25 @@ impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], mut z: Vec<f32>) -> Self {
         let mut outside = vec![OUTSIDE; w * h];
-        let boundary: Vec<Vec<(u32, [u32; 8])>> = outside
+        let rows: Vec<Vec<Edge>> = outside
             .par_chunks_mut(w.max(1))
             .zip(z.par_chunks_mut(w.max(1)))
             .enumerate()
             .with_min_len(64)
             .map(|(y, (orow, zrow))| crop_row(w, h, inside, y, orow, zrow))
             .collect();
+        let mut edge_rows = Vec::with_capacity(h + 1);
+        edge_rows.push(0u32);
+        for r in &rows {
+            edge_rows.push(edge_rows[edge_rows.len() - 1] + r.len() as u32);
+        }
         Self {
             w,
             h,
             z,
             outside,
-            boundary: boundary.concat(),
+            edges: rows.concat(),
+            edge_rows,
         }
     }
 
@@ -129,7 +153,7 @@ fn crop_row(
     y: usize,
     orow: &mut [u8],
     zrow: &mut [f32],
-) -> Vec<(u32, [u32; 8])> {
+) -> Vec<Edge> {
     let at = |x: isize, y: isize| {
         x >= 0
             && y >= 0
@@ -162,7 +186,7 @@ fn crop_row(
         }
         let (xi, yi) = (x as isize, y as isize);
         let mut c = 0u8;
-        let mut mirrors = [u32::MAX; 8];
+        let mut mirrors = [PAD; 8];
         for dy in -1..=1isize {
             for dx in -1..=1isize {
                 if at(xi + dx, yi + dy) {
@@ -171,87 +195,150 @@ fn crop_row(
                 // Reflect across the crack that separates p from q: a
                 // diagonal q mirrors onto the axis neighbour that is inside
                 // when the other one is outside; otherwise onto p.
-                let (mx, my) = if dx != 0 && dy != 0 {
+                let mirror = if dx != 0 && dy != 0 {
                     match (at(xi + dx, yi), at(xi, yi + dy)) {
-                        (false, true) => (xi, yi + dy),
-                        (true, false) => (xi + dx, yi),
-                        _ => (xi, yi),
+                        (false, true) if dy < 0 => UP,
+                        (false, true) => DOWN,
+                        (true, false) if dx < 0 => LEFT,
+                        (true, false) => RIGHT,
+                        _ => SELF,
                     }
                 } else {
-                    (xi, yi)
+                    SELF
                 };
-                mirrors[c as usize] = (my as usize * w + mx as usize) as u32;
+                mirrors[c as usize] = mirror;
                 c += 1;
             }
         }
         *o = c;
-        boundary.push(((y * w + x) as u32, mirrors));
+        boundary.push(Edge {
+            x: x as u32,
+            mirrors,
+        });
     }
     boundary
 }
 
-/// Columns `x0..x1` of row `y` of one pass (`vs`: scratch of at least `x1 − x0 + 2`).
-fn pass_span(
-    src: &[f32],
-    outside: &[u8],
-    (w, h): (usize, usize),
-    y: usize,
-    (x0, x1): (usize, usize),
-    vs: &mut [f32],
-    out: &mut [f32],
-) {
-    let n = x1 - x0;
-    let (lo, hi) = (x0.saturating_sub(1), (x1 + 1).min(w));
-    let off = lo + 1 - x0;
-    let row = |yy: usize| &src[yy * w + lo..yy * w + hi];
-    let vs = &mut vs[..n + 2];
-    let inner = &mut vs[off..off + (hi - lo)];
-    inner.copy_from_slice(row(y));
-    if y > 0 {
-        inner.iter_mut().zip(row(y - 1)).for_each(|(v, a)| *v += a);
+/// One row of a pass: `out` from the rows above, at and below it
+/// (`rows`; zeros beyond the crop), the row's outside counts and its edges.
+/// `vs`: scratch of at least `w + 2`.
+#[inline(always)]
+fn pass_row(rows: [&[f32]; 3], outside: &[u8], edges: &[Edge], vs: &mut [f32], out: &mut [f32]) {
+    let [up, mid, down] = rows;
+    let w = mid.len();
+    let vs = &mut vs[..w + 2];
+    vs[0] = 0.0;
+    vs[w + 1] = 0.0;
+    for (((v, &m), &u), &d) in vs[1..w + 1].iter_mut().zip(mid).zip(up).zip(down) {
+        *v = (m + u) + d;
     }
-    if y + 1 < h {
-        inner.iter_mut().zip(row(y + 1)).for_each(|(v, b)| *v += b);
-    }
-    if x0 == 0 {
-        vs[0] = 0.0;
-    }
-    if x1 == w {
-        vs[n + 1] = 0.0;
-    }
-    let o = &outside[y * w + x0..y * w + x1];
-    let (left, mid, right) = (&vs[..n], &vs[1..n + 1], &vs[2..n + 2]);
-    for ((((d, &l), &m), &r), &o) in out[x0..x1].iter_mut().zip(left).zip(mid).zip(right).zip(o) {
+    let (left, centre, right) = (&vs[..w], &vs[1..w + 1], &vs[2..w + 2]);
+    for ((((d, &l), &m), &r), &o) in out.iter_mut().zip(left).zip(centre).zip(right).zip(outside) {
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
+    // Outside neighbours counted 0 above; they are the mirrored heights, negated.
+    // Heights are never negative, so the padding zeros change no sum.
+    for e in edges {
+        let x = e.x as usize;
+        let left = if x > 0 { mid[x - 1] } else { 0.0 };
+        let right = mid.get(x + 1).copied().unwrap_or(0.0);
+        let v = [mid[x], left, right, up[x], down[x], 0.0];
+        let m = e.mirrors;
+        let ghosts = v[usize::from(m[0])]
+            + v[usize::from(m[1])]
+            + v[usize::from(m[2])]
+            + v[usize::from(m[3])]
+            + v[usize::from(m[4])]
+            + v[usize::from(m[5])]
+            + v[usize::from(m[6])]
+            + v[usize::from(m[7])];
+        let d = &mut out[x];
+        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+    }
 }
 
-/// One pass from `crop.z` into `dst`.
-fn pass(crop: &Crop, dst: &mut [f32]) {
+/// Scratch of one band of [`passes`]: per intermediate level three rows
+/// (a ring), the row sums, and a row of zeros.
+#[derive(Default)]
+struct Scratch {
+    ring: Vec<f32>,
+    vs: Vec<f32>,
+    zeros: Vec<f32>,
+}
+
+/// `k` passes of the rows `y0..y0 + dst.len()/w` of the crop, from `src`
+/// into `dst`. The rows stream through the passes (row `r` of pass `j`
+/// as soon as rows `r − 1..=r + 1` of pass `j − 1` exist), each pass
+/// keeping three rows in a ring, so the data stay in cache for all `k`.
+/// A band also computes the `k − j` rows on either side of it that pass `j`
+/// needs, exactly as its neighbour does, so the bands are independent and
+/// the result does not depend on how the rows are split. Compiled for AVX2
+/// and AVX-512 too and dispatched at run time: only the vector width
+/// changes, not the operations, so the results are bit-identical.
+#[multiversion::multiversion(targets(
+    "x86_64+avx2+fma",
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+))]
+fn band(crop: &Crop, src: &[f32], k: usize, y0: usize, dst: &mut [f32], s: &mut Scratch) {
     let (w, h) = (crop.w, crop.h);
-    let row = |vs: &mut Vec<f32>, y: usize, out: &mut [f32]| {
-        pass_span(&crop.z, &crop.outside, (w, h), y, (0, w), vs, out);
-    };
-    if w * h >= PAR_PIXELS {
-        dst.par_chunks_exact_mut(w)
-            .enumerate()
-            .for_each_init(|| vec![0f32; w + 2], |vs, (y, out)| row(vs, y, out));
-    } else {
-        let mut vs = vec![0f32; w + 2];
-        for (y, out) in dst.chunks_exact_mut(w).enumerate() {
-            row(&mut vs, y, out);
+    let y1 = y0 + dst.len() / w;
+    s.ring.resize(3 * w * (k - 1), 0.0);
+    s.vs.resize(w + 2, 0.0);
+    s.zeros.resize(w, 0.0);
+    let Scratch { ring, vs, zeros } = s;
+    let lo = |j: usize| y0.saturating_sub(k - j);
+    let hi = |j: usize| h.min(y1 + k - j);
+    let edges = |r: usize| &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
+    for t in lo(1) + 1..y1 + k {
+        for j in 1..=k {
+            let Some(r) = t.checked_sub(j).filter(|r| (lo(j)..hi(j)).contains(r)) else {
+                continue;
+            };
+            let (below, level) = ring.split_at_mut(3 * w * (j - 1));
+            // Rows of the previous pass: `src` itself, or that pass's ring.
+            let prev = |rr: usize| -> &[f32] {
+                if j == 1 {
+                    &src[rr * w..(rr + 1) * w]
+                } else {
+                    let b = 3 * w * (j - 2) + (rr % 3) * w;
+                    &below[b..b + w]
+                }
+            };
+            let up = if r > 0 { prev(r - 1) } else { &zeros[..] };
+            let down = if r + 1 < h { prev(r + 1) } else { &zeros[..] };
+            let rows = [up, prev(r), down];
+            let outside = &crop.outside[r * w..(r + 1) * w];
+            let out = if j == k {
+                &mut dst[(r - y0) * w..(r - y0 + 1) * w]
+            } else {
+                &mut level[(r % 3) * w..(r % 3 + 1) * w]
+            };
+            pass_row(rows, outside, edges(r), vs, out);
         }
     }
-    // Outside neighbours counted 0 above; they are the mirrored heights, negated.
-    for (i, mirrors) in &crop.boundary {
-        let ghosts: f32 = mirrors
-            .iter()
-            .take_while(|&&m| m != u32::MAX)
-            .map(|&m| crop.z[m as usize])
-            .sum();
-        let d = &mut dst[*i as usize];
-        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+}
+
+/// Rows per band of [`passes`] on large crops.
+const BAND_ROWS: usize = 64;
+
+/// Passes fused per sweep: as many as keep the rings within ~256 KiB.
+fn fused(w: usize) -> usize {
+    (1 + (1 << 16) / (3 * w.max(1))).clamp(2, 16)
+}
+
+/// `k` passes from `crop.z` into `dst`, in parallel bands on large crops.
+fn passes(crop: &Crop, k: usize, dst: &mut [f32]) {
+    let w = crop.w;
+    if crop.w * crop.h >= PAR_PIXELS {
+        let rows = BAND_ROWS.max(4 * k);
+        dst.par_chunks_mut(rows * w)
+            .enumerate()
+            .for_each_init(Scratch::default, |s, (b, d)| {
+                band(crop, &crop.z, k, b * rows, d, s);
+            });
+    } else {
+        band(crop, &crop.z, k, 0, dst, &mut Scratch::default());
     }
 }
 
@@ -297,9 +384,12 @@ pub fn smooth_literal(
     let mut i = 0;
     while i < n {
         let step = RENORMALISE_EVERY.min(n - i);
-        for _ in 0..step {
-            pass(crop, &mut buf);
+        let mut done = 0;
+        while done < step {
+            let k = fused(crop.w).min(step - done);
+            passes(crop, k, &mut buf);
             std::mem::swap(&mut crop.z, &mut buf);
+            done += k;
         }
         i += step;
         crop.renormalise();
