@@ -28,14 +28,15 @@ fn main() {
     let cancel = CancelToken::new();
     let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
     let prof = args.get(3).is_some_and(|a| a == "prof");
+    let prof1 = args.get(3).is_some_and(|a| a == "prof1");
     let mut totals = Vec::new();
-    for _ in 0..if prof { 0 } else { 15 } {
+    for _ in 0..if prof || prof1 { 0 } else { 15 } {
         let t = Instant::now();
         let z = z_rough_iterations(&labels, n, Method::Fast, &ctx).unwrap();
         totals.push(ms(t));
         std::hint::black_box(z);
     }
-    if !prof {
+    if !prof && !prof1 {
         totals.sort_by(f64::total_cmp);
         println!(
             "total (pool) median {:.1} ms, min {:.1}",
@@ -46,7 +47,6 @@ fn main() {
         .num_threads(1)
         .build()
         .unwrap();
-    let prof1 = args.get(3).is_some_and(|a| a == "prof1");
     let mut t1 = Vec::new();
     for _ in 0..if prof {
         0
@@ -65,7 +65,13 @@ fn main() {
         println!("total (1 thread) median {:.1} ms, min {:.1}", t1[2], t1[0]);
     }
     one.install(|| {
-        for _ in 0..if prof { 30 } else { 2 } {
+        for _ in 0..if prof {
+            30
+        } else if prof1 {
+            0
+        } else {
+            2
+        } {
             let t = Instant::now();
             let fixed = outline_mask(&labels.raster);
             let t_outline = ms(t);

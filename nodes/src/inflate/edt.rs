@@ -55,10 +55,46 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
-        || (vec![0usize; w], vec![(0i64, 1i64); w + 1]),
-        |(v, z), (y, dst)| envelope(g.row(y), v, z, dst),
+        || (vec![0usize; w], vec![(0i64, 1i64); w + 1], Vec::new()),
+        |(v, z, sq), (y, dst)| envelope(g.row(y), (v, z, sq), dst),
     );
     out
+}
+
+/// [`edt`] of one `w × h` crop (`sources` row-major) into `dst`: the
+/// column pass on one thread (it is a small part of the work), the rows in
+/// parallel on large crops. Without any source every distance is `f32::MAX`.
+pub(super) fn edt_crop(w: usize, h: usize, sources: &[bool], dst: &mut [f32]) {
+    if w == 0 || h == 0 {
+        return;
+    }
+    let mut g = vec![u32::MAX; w * h];
+    let mut prev = vec![u32::MAX; w];
+    for (row, src) in g.chunks_exact_mut(w).zip(sources.chunks_exact(w)) {
+        for ((v, p), &s) in row.iter_mut().zip(prev.iter_mut()).zip(src) {
+            *v = if s { 0 } else { p.saturating_add(1) };
+            *p = *v;
+        }
+    }
+    prev.fill(u32::MAX);
+    for row in g.chunks_exact_mut(w).rev() {
+        for (v, p) in row.iter_mut().zip(prev.iter_mut()) {
+            *v = (*v).min(p.saturating_add(1));
+            *p = *v;
+        }
+    }
+    let scratch = || (vec![0usize; w], vec![(0i64, 1i64); w + 1], Vec::new());
+    if w * h >= 1 << 16 {
+        dst.par_chunks_exact_mut(w)
+            .zip(g.par_chunks_exact(w))
+            .with_min_len(16)
+            .for_each_init(scratch, |(v, z, sq), (d, gr)| envelope(gr, (v, z, sq), d));
+    } else {
+        let (mut v, mut z, mut sq) = scratch();
+        for (d, gr) in dst.chunks_exact_mut(w).zip(g.chunks_exact(w)) {
+            envelope(gr, (&mut v, &mut z, &mut sq), d);
+        }
+    }
 }
 
 /// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
@@ -66,7 +102,15 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
 /// Integer arithmetic throughout: the intersection of two parabolas is the
 /// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
 /// ~10¹² for a 20 MP image), so there is no division and no rounding.
-fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
+#[multiversion::multiversion(targets(
+    "x86_64+avx2+fma",
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+))]
+fn envelope(
+    g: &[u32],
+    (v, z, sq): (&mut [usize], &mut [(i64, i64)], &mut Vec<f64>),
+    dst: &mut [f32],
+) {
     let f = |q: usize| {
         let d = i64::from(g[q]);
         d * d
@@ -103,14 +147,20 @@ fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
         dst.fill(f32::MAX);
         return;
     }
+    // Squared distances first (exact in f64), then one vectorisable sqrt loop.
+    let sq = sq;
+    sq.resize(dst.len(), 0.0);
     let mut k = 0usize;
-    for (x, d) in dst.iter_mut().enumerate() {
+    for (x, d) in sq.iter_mut().enumerate() {
         let xi = x as i64;
         while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
             k += 1;
         }
         let p = v[k];
         let dx = xi - p as i64;
-        *d = ((dx * dx + f(p)) as f64).sqrt() as f32;
+        *d = (dx * dx + f(p)) as f64;
+    }
+    for (d, &s) in dst.iter_mut().zip(sq.iter()) {
+        *d = s.sqrt() as f32;
     }
 }

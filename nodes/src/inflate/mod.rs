@@ -150,31 +150,49 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
 
 /// One segment's crop: membership, initial heights (distance to the crack)
 /// and its inscribed radius.
-fn crop_of(labels: &Labels, dist: &Raster<f32>, s: usize, b: [usize; 4]) -> (Crop, f32) {
+///
+/// The distance to the outline is computed on the crop alone: the nearest
+/// outline pixel of a pixel `p` of the segment can always be taken among the
+/// segment's own outline pixels (those with a 4-neighbour outside it or the
+/// image), which lie in its bounding box. For, on a staircase path from `p`
+/// to any pixel `q` outside the segment inside the rectangle they span, the
+/// last pixel in the segment is such a pixel, and it is no farther from `p`
+/// than `q`. So this is [`edt`] of [`outline_mask`], restricted to the segment.
+fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
     let label = labels.segments[s].label;
     let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
     let mut inside = vec![false; cw * ch];
+    for (r, irow) in inside.chunks_exact_mut(cw).enumerate() {
+        let lr = &labels.raster.row(b[1] + r)[b[0]..b[2]];
+        for (i, &l) in irow.iter_mut().zip(lr) {
+            *i = l == label;
+        }
+    }
+    // Sources: pixels of the segment with a 4-neighbour outside it (or the box).
+    let mut sources = vec![false; cw * ch];
+    let none = vec![false; cw];
+    for (r, srow) in sources.chunks_exact_mut(cw).enumerate() {
+        let row = |rr: usize| &inside[rr * cw..(rr + 1) * cw];
+        let up = if r > 0 { row(r - 1) } else { &none };
+        let down = if r + 1 < ch { row(r + 1) } else { &none };
+        let mid = row(r);
+        for (((s, &m), &u), &d) in srow.iter_mut().zip(mid).zip(up).zip(down) {
+            *s = m & !(u & d);
+        }
+        for x in 0..cw {
+            let left = x > 0 && mid[x - 1];
+            let right = x + 1 < cw && mid[x + 1];
+            srow[x] |= mid[x] & !(left & right);
+        }
+    }
     let mut z = vec![0f32; cw * ch];
-    let radius = inside
-        .par_chunks_mut(cw)
-        .zip(z.par_chunks_mut(cw))
-        .enumerate()
-        .with_min_len(64)
-        .map(|(r, (irow, zrow))| {
-            let y = b[1] + r;
-            let (lr, dr) = (&labels.raster.row(y)[b[0]..b[2]], &dist.row(y)[b[0]..b[2]]);
-            let mut radius = 0f32;
-            for (((i, z), &l), &d) in irow.iter_mut().zip(zrow.iter_mut()).zip(lr).zip(dr) {
-                if l == label {
-                    // The crack lies half a pixel beyond the nearest outline pixel centre.
-                    *i = true;
-                    *z = d + 0.5;
-                    radius = radius.max(*z);
-                }
-            }
-            radius
-        })
-        .reduce(|| 0.0, f32::max);
+    edt::edt_crop(cw, ch, &sources, &mut z);
+    let mut radius = 0f32;
+    for (z, &i) in z.iter_mut().zip(&inside) {
+        // The crack lies half a pixel beyond the nearest outline pixel centre.
+        *z = if i { *z + 0.5 } else { 0.0 };
+        radius = radius.max(*z);
+    }
     (Crop::new(cw, ch, &inside, z), radius)
 }
 
@@ -186,11 +204,8 @@ pub fn z_rough_iterations(
     ctx: &EvalCtx<'_>,
 ) -> Result<Raster<f32>, NodeError> {
     let (w, h) = labels.raster.size();
-    let fixed = outline_mask(&labels.raster);
-    ctx.progress(0.02)?;
-    let dist = edt(&fixed);
-    ctx.progress(0.1)?;
     let boxes = bounding_boxes(labels);
+    ctx.progress(0.02)?;
     let total: f64 = boxes
         .iter()
         .flatten()
@@ -203,14 +218,14 @@ pub fn z_rough_iterations(
             }
         })
         .sum();
-    let progress = |f: f32| ctx.progress(0.1 + 0.85 * f);
+    let progress = |f: f32| ctx.progress(0.02 + 0.93 * f);
     let meter = Meter::new(total, &progress);
     let crops: Vec<([usize; 4], Crop)> = boxes
         .par_iter()
         .enumerate()
         .filter_map(|(s, b)| b.map(|b| (s, b)))
         .map(|(s, b)| {
-            let (mut crop, radius) = crop_of(labels, &dist, s, b);
+            let (mut crop, radius) = crop_of(labels, s, b);
             match method {
                 Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
                 Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,

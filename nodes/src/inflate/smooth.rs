@@ -116,7 +116,7 @@ impl Crop {
 
     /// The largest height (0 for none).
     pub fn max(&self) -> f32 {
-        max_of(self.z.iter().copied())
+        max_of(&self.z)
     }
 
     /// Divides by the maximum (when positive).
@@ -129,14 +129,27 @@ impl Crop {
     }
 }
 
-/// The maximum of non-negative values (0 for none), in eight lanes so it
+/// The maximum of non-negative values (0 for none), in sixteen lanes so it
 /// vectorises (`f32::max` folded one by one does not). Order-independent.
-pub fn max_of(values: impl Iterator<Item = f32>) -> f32 {
-    let mut lanes = [0f32; 8];
-    let mut i = 0;
-    for v in values {
-        lanes[i] = if v > lanes[i] { v } else { lanes[i] };
-        i = (i + 1) & 7;
+pub fn max_of(values: &[f32]) -> f32 {
+    max_with(values, values, |v, _| v)
+}
+
+/// The maximum of `f(a, b)` over pairs (non-negative; 0 for none), as [`max_of`].
+#[inline(always)]
+fn max_with(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut lanes = [0f32; 16];
+    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for ((l, &u), &v) in lanes.iter_mut().zip(x).zip(y) {
+            let m = f(u, v);
+            *l = if m > *l { m } else { *l };
+        }
+    }
+    for ((l, &u), &v) in lanes.iter_mut().zip(ra).zip(rb) {
+        let m = f(u, v);
+        *l = if m > *l { m } else { *l };
     }
     lanes.iter().copied().fold(0.0, f32::max)
 }
@@ -395,7 +408,7 @@ pub fn smooth_literal(
         crop.renormalise();
         meter.add(area * step as u64)?;
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
-            let change = max_of(prev.iter().zip(&crop.z).map(|(a, b)| (a - b).abs()));
+            let change = max_with(prev, &crop.z, |a, b| (a - b).abs());
             if change <= tol {
                 meter.add(area * (n - i) as u64)?;
                 break;

@@ -308,3 +308,32 @@ fn iterations_scale_with_the_square_of_the_resolution() {
     assert_eq!(iterations_for(frac, 256, 192), 13);
     let _ = no_progress;
 }
+
+#[test]
+fn the_distance_on_each_crop_is_the_distance_to_the_whole_outline() {
+    for labels in [
+        crate::testing::peer_scene_labels(300, 200),
+        scene_with(160, 120, 0.12),
+        disk(40, 20.0, 20.0, 25.0),
+    ] {
+        let dist = edt(&outline_mask(&labels.raster));
+        for (s, b) in bounding_boxes(&labels).into_iter().enumerate() {
+            let Some(b) = b else { continue };
+            let (crop, radius) = crop_of(&labels, s, b);
+            let label = labels.segments[s].label;
+            let mut max = 0f32;
+            for y in b[1]..b[3] {
+                for x in b[0]..b[2] {
+                    let z = crop.z[(y - b[1]) * crop.w + x - b[0]];
+                    if *labels.raster.at(x, y) == label {
+                        assert_eq!(z, *dist.at(x, y) + 0.5, "segment {label} at ({x}, {y})");
+                        max = max.max(z);
+                    } else {
+                        assert_eq!(z, 0.0);
+                    }
+                }
+            }
+            assert_eq!(radius, max);
+        }
+    }
+}
