@@ -69,7 +69,7 @@ pub struct Crop {
 #[derive(Clone, Copy, Debug)]
 struct Edge {
     x: u32,
-    /// [`PAD`] after the last one.
+    n: u8,
     mirrors: [u8; 8],
 }
 
@@ -226,6 +226,7 @@ fn crop_row(
         *o = c;
         boundary.push(Edge {
             x: x as u32,
+            n: c,
             mirrors,
         });
     }
@@ -257,15 +258,10 @@ fn pass_row(rows: [&[f32]; 3], outside: &[u8], edges: &[Edge], vs: &mut [f32], o
         let left = if x > 0 { mid[x - 1] } else { 0.0 };
         let right = mid.get(x + 1).copied().unwrap_or(0.0);
         let v = [mid[x], left, right, up[x], down[x], 0.0];
-        let m = e.mirrors;
-        let ghosts = v[usize::from(m[0])]
-            + v[usize::from(m[1])]
-            + v[usize::from(m[2])]
-            + v[usize::from(m[3])]
-            + v[usize::from(m[4])]
-            + v[usize::from(m[5])]
-            + v[usize::from(m[6])]
-            + v[usize::from(m[7])];
+        let mut ghosts = v[usize::from(e.mirrors[0])];
+        for &m in &e.mirrors[1..usize::from(e.n)] {
+            ghosts += v[usize::from(m)];
+        }
         let d = &mut out[x];
         *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
     }
@@ -340,6 +336,42 @@ fn fused(w: usize) -> usize {
     (1 + (1 << 16) / (3 * w.max(1))).clamp(2, 16)
 }
 
+/// One pass of a small crop (in cache anyway) from `crop.z` into `dst`.
+#[multiversion::multiversion(targets(
+    "x86_64+avx2+fma",
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+))]
+fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
+    let (w, h) = (crop.w, crop.h);
+    s.vs.resize(w + 2, 0.0);
+    s.zeros.resize(w, 0.0);
+    let src = &crop.z;
+    for (r, out) in dst.chunks_exact_mut(w).enumerate() {
+        let up = if r > 0 {
+            &src[(r - 1) * w..r * w]
+        } else {
+            &s.zeros[..]
+        };
+        let down = if r + 1 < h {
+            &src[(r + 1) * w..(r + 2) * w]
+        } else {
+            &s.zeros[..]
+        };
+        let edges = &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
+        let rows = [up, &src[r * w..(r + 1) * w], down];
+        pass_row(
+            rows,
+            &crop.outside[r * w..(r + 1) * w],
+            edges,
+            &mut s.vs,
+            out,
+        );
+    }
+}
+
+/// Crops with fewer pixels run one pass at a time ([`single`]).
+const SMALL_PIXELS: usize = 1 << 15;
+
 /// `k` passes from `crop.z` into `dst`, in parallel bands on large crops.
 fn passes(crop: &Crop, k: usize, dst: &mut [f32]) {
     let w = crop.w;
@@ -392,6 +424,7 @@ pub fn smooth_literal(
     }
     crop.renormalise();
     let mut buf = crop.z.clone();
+    let mut scratch = Scratch::default();
     let mut last = converge.map(|_| crop.z.clone());
     let area = (crop.w * crop.h) as u64;
     let mut i = 0;
@@ -399,8 +432,14 @@ pub fn smooth_literal(
         let step = RENORMALISE_EVERY.min(n - i);
         let mut done = 0;
         while done < step {
-            let k = fused(crop.w).min(step - done);
-            passes(crop, k, &mut buf);
+            let k = if crop.w * crop.h < SMALL_PIXELS {
+                single(crop, &mut buf, &mut scratch);
+                1
+            } else {
+                let k = fused(crop.w).min(step - done);
+                passes(crop, k, &mut buf);
+                k
+            };
             std::mem::swap(&mut crop.z, &mut buf);
             done += k;
         }
