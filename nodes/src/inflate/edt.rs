@@ -61,40 +61,86 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     out
 }
 
-/// [`edt`] of one `w × h` crop (`sources` row-major) into `dst`: the
-/// column pass on one thread (it is a small part of the work), the rows in
-/// parallel on large crops. Without any source every distance is `f32::MAX`.
-pub(super) fn edt_crop(w: usize, h: usize, sources: &[bool], dst: &mut [f32]) {
+/// The distance of every pixel of a `w × h` crop to the nearest pixel of
+/// `inside` with a 4-neighbour outside it (or outside the crop), as [`edt`]
+/// of those pixels. The column pass runs on one thread (it is a small part
+/// of the work), the rows in parallel on large crops. The vertical
+/// distances are held in the result itself (small integers, exact in `f32`).
+pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
+    let mut d = vec![f32::INFINITY; w * h];
     if w == 0 || h == 0 {
-        return;
+        return d;
     }
-    let mut g = vec![u32::MAX; w * h];
-    let mut prev = vec![u32::MAX; w];
-    for (row, src) in g.chunks_exact_mut(w).zip(sources.chunks_exact(w)) {
-        for ((v, p), &s) in row.iter_mut().zip(prev.iter_mut()).zip(src) {
-            *v = if s { 0 } else { p.saturating_add(1) };
+    let mut prev = vec![f32::INFINITY; w];
+    let none = vec![false; w];
+    // Per row: whether the pixel and its four neighbours are all inside.
+    let mut all = vec![false; w];
+    for (r, row) in d.chunks_exact_mut(w).enumerate() {
+        let mid = &inside[r * w..(r + 1) * w];
+        let up = if r > 0 {
+            &inside[(r - 1) * w..r * w]
+        } else {
+            &none
+        };
+        let down = if r + 1 < h {
+            &inside[(r + 1) * w..(r + 2) * w]
+        } else {
+            &none
+        };
+        all.fill(false);
+        if w > 2 {
+            let (l, m, rt) = (&mid[..w - 2], &mid[1..w - 1], &mid[2..]);
+            let (u, dn) = (&up[1..w - 1], &down[1..w - 1]);
+            for (((((a, &l), &m), &r), &u), &d) in all[1..w - 1]
+                .iter_mut()
+                .zip(l)
+                .zip(m)
+                .zip(rt)
+                .zip(u)
+                .zip(dn)
+            {
+                *a = l & m & r & u & d;
+            }
+        }
+        for (((v, p), &m), &a) in row.iter_mut().zip(prev.iter_mut()).zip(mid).zip(&all) {
+            // A source: inside, with a neighbour outside.
+            *v = if m & !a { 0.0 } else { *p + 1.0 };
             *p = *v;
         }
     }
-    prev.fill(u32::MAX);
-    for row in g.chunks_exact_mut(w).rev() {
+    prev.fill(f32::INFINITY);
+    for row in d.chunks_exact_mut(w).rev() {
         for (v, p) in row.iter_mut().zip(prev.iter_mut()) {
-            *v = (*v).min(p.saturating_add(1));
+            *v = v.min(*p + 1.0);
             *p = *v;
         }
     }
-    let scratch = || (vec![0usize; w], vec![(0i64, 1i64); w + 1], Vec::new());
+    let scratch = || {
+        (
+            vec![0u32; w],
+            vec![0usize; w],
+            vec![(0i64, 1i64); w + 1],
+            Vec::new(),
+        )
+    };
+    let row = |(g, v, z, sq): &mut (Vec<u32>, Vec<usize>, Vec<(i64, i64)>, Vec<f64>),
+               d: &mut [f32]| {
+        for (g, &c) in g.iter_mut().zip(d.iter()) {
+            *g = if c.is_finite() { c as u32 } else { u32::MAX };
+        }
+        envelope(g, (v, z, sq), d);
+    };
     if w * h >= 1 << 16 {
-        dst.par_chunks_exact_mut(w)
-            .zip(g.par_chunks_exact(w))
+        d.par_chunks_exact_mut(w)
             .with_min_len(16)
-            .for_each_init(scratch, |(v, z, sq), (d, gr)| envelope(gr, (v, z, sq), d));
+            .for_each_init(scratch, row);
     } else {
-        let (mut v, mut z, mut sq) = scratch();
-        for (d, gr) in dst.chunks_exact_mut(w).zip(g.chunks_exact(w)) {
-            envelope(gr, (&mut v, &mut z, &mut sq), d);
+        let mut s = scratch();
+        for r in d.chunks_exact_mut(w) {
+            row(&mut s, r);
         }
     }
+    d
 }
 
 /// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
@@ -103,8 +149,8 @@ pub(super) fn edt_crop(w: usize, h: usize, sources: &[bool], dst: &mut [f32]) {
 /// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
 /// ~10¹² for a 20 MP image), so there is no division and no rounding.
 #[multiversion::multiversion(targets(
-    "x86_64+avx2+fma",
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
 ))]
 fn envelope(
     g: &[u32],

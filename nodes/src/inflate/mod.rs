@@ -168,25 +168,7 @@ fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
             *i = l == label;
         }
     }
-    // Sources: pixels of the segment with a 4-neighbour outside it (or the box).
-    let mut sources = vec![false; cw * ch];
-    let none = vec![false; cw];
-    for (r, srow) in sources.chunks_exact_mut(cw).enumerate() {
-        let row = |rr: usize| &inside[rr * cw..(rr + 1) * cw];
-        let up = if r > 0 { row(r - 1) } else { &none };
-        let down = if r + 1 < ch { row(r + 1) } else { &none };
-        let mid = row(r);
-        for (((s, &m), &u), &d) in srow.iter_mut().zip(mid).zip(up).zip(down) {
-            *s = m & !(u & d);
-        }
-        for x in 0..cw {
-            let left = x > 0 && mid[x - 1];
-            let right = x + 1 < cw && mid[x + 1];
-            srow[x] |= mid[x] & !(left & right);
-        }
-    }
-    let mut z = vec![0f32; cw * ch];
-    edt::edt_crop(cw, ch, &sources, &mut z);
+    let mut z = edt::edt_crop(cw, ch, &inside);
     let mut radius = 0f32;
     for (z, &i) in z.iter_mut().zip(&inside) {
         // The crack lies half a pixel beyond the nearest outline pixel centre.

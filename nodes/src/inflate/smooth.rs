@@ -286,8 +286,8 @@ struct Scratch {
 /// and AVX-512 too and dispatched at run time: only the vector width
 /// changes, not the operations, so the results are bit-identical.
 #[multiversion::multiversion(targets(
-    "x86_64+avx2+fma",
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
 ))]
 fn band(crop: &Crop, src: &[f32], k: usize, y0: usize, dst: &mut [f32], s: &mut Scratch) {
     let (w, h) = (crop.w, crop.h);
@@ -338,8 +338,8 @@ fn fused(w: usize) -> usize {
 
 /// One pass of a small crop (in cache anyway) from `crop.z` into `dst`.
 #[multiversion::multiversion(targets(
-    "x86_64+avx2+fma",
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma"
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
 ))]
 fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
     let (w, h) = (crop.w, crop.h);
