@@ -55,7 +55,7 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
-        || (vec![0usize; w], vec![(0i64, 1i64); w + 1], Vec::new()),
+        || (vec![(0i64, 0i64); w], vec![(0i64, 1i64); w + 1], Vec::new()),
         |(v, z, sq), (y, dst)| envelope(g.row(y), (v, z, sq), dst),
     );
     out
@@ -118,12 +118,13 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
     let scratch = || {
         (
             vec![0u32; w],
-            vec![0usize; w],
+            vec![(0i64, 0i64); w],
             vec![(0i64, 1i64); w + 1],
             Vec::new(),
         )
     };
-    let row = |(g, v, z, sq): &mut (Vec<u32>, Vec<usize>, Vec<(i64, i64)>, Vec<f64>),
+    #[allow(clippy::type_complexity)]
+    let row = |(g, v, z, sq): &mut (Vec<u32>, Vec<(i64, i64)>, Vec<(i64, i64)>, Vec<f64>),
                d: &mut [f32]| {
         for (g, &c) in g.iter_mut().zip(d.iter()) {
             *g = if c.is_finite() { c as u32 } else { u32::MAX };
@@ -154,36 +155,34 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
 ))]
 fn envelope(
     g: &[u32],
-    (v, z, sq): (&mut [usize], &mut [(i64, i64)], &mut Vec<f64>),
+    (v, z, sq): (&mut [(i64, i64)], &mut [(i64, i64)], &mut Vec<f64>),
     dst: &mut [f32],
 ) {
-    let f = |q: usize| {
-        let d = i64::from(g[q]);
-        d * d
-    };
+    // v: the envelope's parabolas (apex q, g[q]² + q²); z: where each begins.
     let mut k = 0usize;
     let mut count = 0usize;
     for (q, &gq) in g.iter().enumerate() {
         if gq == u32::MAX {
             continue;
         }
+        let (qi, gi) = (q as i64, i64::from(gq));
+        let fq = gi * gi + qi * qi;
         if count == 0 {
-            v[0] = q;
+            v[0] = (qi, fq);
             count = 1;
             continue;
         }
-        let fq = f(q) + (q * q) as i64;
         loop {
-            let p = v[k];
-            let num = fq - (f(p) + (p * p) as i64);
-            let den = 2 * (q as i64 - p as i64);
+            let (p, fp) = v[k];
+            let num = fq - fp;
+            let den = 2 * (qi - p);
             // z[0] = −∞, so the envelope never pops its first parabola.
             if k > 0 && num * z[k].1 <= z[k].0 * den {
                 k -= 1;
                 continue;
             }
             k += 1;
-            v[k] = q;
+            v[k] = (qi, fq);
             z[k] = (num, den);
             count = k + 1;
             break;
@@ -202,9 +201,9 @@ fn envelope(
         while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
             k += 1;
         }
-        let p = v[k];
-        let dx = xi - p as i64;
-        *d = (dx * dx + f(p)) as f64;
+        // (x − p)² + g[p]² = x² − 2xp + (g[p]² + p²).
+        let (p, fp) = v[k];
+        *d = (xi * (xi - 2 * p) + fp) as f64;
     }
     for (d, &s) in dst.iter_mut().zip(sq.iter()) {
         *d = s.sqrt() as f32;
