@@ -596,6 +596,36 @@ mod tests {
     use super::*;
 
     #[test]
+    fn fused_banded_passes_equal_single_passes_bit_for_bit() {
+        // Large enough for parallel bands; a wavy outline with holes.
+        let (w, h) = (300, 260);
+        let inside: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let r = (x - 150.0).hypot(y - 130.0);
+                r < 120.0 + 8.0 * (x * 0.1).sin() && (x - 100.0).hypot(y - 100.0) > 9.0
+            })
+            .collect();
+        let z: Vec<f32> = (0..w * h).map(|i| 1.0 + (i % 37) as f32 * 0.1).collect();
+        let crop = Crop::new(w, h, &inside, z);
+        assert!(w * h >= PAR_PIXELS);
+        for k in [1, 2, 5, 16] {
+            let mut want = crop.clone();
+            let mut buf = want.z.clone();
+            for _ in 0..k {
+                single(&want, &mut buf, &mut Scratch::default());
+                std::mem::swap(&mut want.z, &mut buf);
+            }
+            let mut got = vec![0f32; w * h];
+            passes(&crop, k, &mut got);
+            assert!(
+                got.iter().zip(&want.z).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{k} passes"
+            );
+        }
+    }
+
+    #[test]
     fn restrict_keeps_an_even_boundary_and_breaks_ties_on_a_checkerboard() {
         // Left 3 columns in: coarse column 0 fully in, column 1 half in (ties).
         let (w, h) = (4, 4);
