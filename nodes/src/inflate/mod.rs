@@ -42,7 +42,7 @@
 mod edt;
 mod smooth;
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
@@ -202,54 +202,60 @@ pub fn z_rough_iterations(
         .sum();
     let progress = |f: f32| ctx.progress(0.02 + 0.93 * f);
     let meter = Meter::new(total, &progress);
-    let crops: Vec<([usize; 4], Crop)> = boxes
-        .par_iter()
-        .enumerate()
-        .filter_map(|(s, b)| b.map(|b| (s, b)))
-        .map(|(s, b)| {
-            let (mut crop, radius) = crop_of(labels, s, b);
-            match method {
-                Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
-                Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
-            }
-            Ok((b, crop))
-        })
-        .collect::<Result<_, NodeError>>()?;
-    Ok(assemble(w, h, &crops))
+    // Each segment writes its own pixels into the output as soon as it is
+    // done (the segments are disjoint, so the order does not matter), which
+    // frees its crop at once; the rows are split into bands, each behind a lock.
+    let mut out = vec![0f32; w * h];
+    {
+        let bands: Vec<Mutex<&mut [f32]>> =
+            out.chunks_mut(BAND * w.max(1)).map(Mutex::new).collect();
+        boxes
+            .par_iter()
+            .enumerate()
+            .filter_map(|(s, b)| b.map(|b| (s, b)))
+            .try_for_each(|(s, b)| {
+                let (mut crop, radius) = crop_of(labels, s, b);
+                match method {
+                    Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
+                    Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
+                }
+                write(&bands, w, b, &crop);
+                Ok::<(), NodeError>(())
+            })?;
+    }
+    Ok(Raster::from_vec(w, h, out).expect("the output has w × h pixels"))
 }
 
-/// Writes every segment's crop into one raster, divided by the segment's maximum.
-fn assemble(w: usize, h: usize, crops: &[([usize; 4], Crop)]) -> Raster<f32> {
-    const BAND: usize = 64;
-    let scale: Vec<f32> = crops.iter().map(|(_, c)| c.max()).collect();
-    let mut out = Raster::filled(w, h, 0f32);
-    if w == 0 || h == 0 {
-        return out;
+/// Rows per lock of the output.
+const BAND: usize = 64;
+
+/// Writes a segment's crop (box `b`) into the output bands, divided by its maximum.
+fn write(bands: &[Mutex<&mut [f32]>], w: usize, b: [usize; 4], crop: &Crop) {
+    let m = crop.max();
+    if m <= 0.0 || !m.is_finite() {
+        return;
     }
-    out.data_mut()
-        .par_chunks_mut(BAND * w)
+    let inv = 1.0 / m;
+    for (band, lock) in bands
+        .iter()
         .enumerate()
-        .for_each(|(band, rows)| {
-            let (y0, y1) = (band * BAND, band * BAND + rows.len() / w);
-            for ((b, crop), &m) in crops.iter().zip(&scale) {
-                if b[3] <= y0 || b[1] >= y1 || m <= 0.0 || !m.is_finite() {
-                    continue;
-                }
-                for y in b[1].max(y0)..b[3].min(y1) {
-                    let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
-                    let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
-                    let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
-                    let inv = 1.0 / m;
-                    for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
-                        if o != smooth::OUTSIDE {
-                            // The maximum itself maps to exactly 1.
-                            *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
-                        }
-                    }
+        .take(b[3].div_ceil(BAND))
+        .skip(b[1] / BAND)
+    {
+        let y0 = band * BAND;
+        let mut rows = lock.lock().unwrap_or_else(|e| e.into_inner());
+        for y in b[1].max(y0)..b[3].min(y0 + BAND) {
+            let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
+            let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
+            let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
+            for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
+                if o != smooth::OUTSIDE {
+                    // The maximum itself maps to exactly 1.
+                    *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
                 }
             }
-        });
-    out
+        }
+    }
 }
 
 /// Z_rough: the inflated and smoothed height of every segment, in [0, 1]

@@ -619,7 +619,9 @@ mod tests {
             let mut got = vec![0f32; w * h];
             passes(&crop, k, &mut got);
             assert!(
-                got.iter().zip(&want.z).all(|(a, b)| a.to_bits() == b.to_bits()),
+                got.iter()
+                    .zip(&want.z)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "{k} passes"
             );
         }
