@@ -29,8 +29,15 @@ fn main() {
     let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
     let prof = args.get(3).is_some_and(|a| a == "prof");
     let prof1 = args.get(3).is_some_and(|a| a == "prof1");
+    let pool_only = args.get(3).is_some_and(|a| a == "pool");
     let mut totals = Vec::new();
-    for _ in 0..if prof || prof1 { 0 } else { 15 } {
+    for _ in 0..if prof || prof1 {
+        0
+    } else if pool_only {
+        5
+    } else {
+        15
+    } {
         let t = Instant::now();
         let z = z_rough_iterations(&labels, n, Method::Fast, &ctx).unwrap();
         totals.push(ms(t));
@@ -40,8 +47,12 @@ fn main() {
         totals.sort_by(f64::total_cmp);
         println!(
             "total (pool) median {:.1} ms, min {:.1}",
-            totals[7], totals[0]
+            totals[totals.len() / 2],
+            totals[0]
         );
+    }
+    if pool_only {
+        return;
     }
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)

@@ -61,6 +61,8 @@ pub struct Crop {
     edges: Vec<Edge>,
     /// Row `y`'s edges are `edges[edge_rows[y]..edge_rows[y + 1]]`.
     edge_rows: Vec<u32>,
+    /// Per row, the columns from its first to past its last pixel in the segment.
+    spans: Vec<(u32, u32)>,
 }
 
 /// A pixel with a 3×3 neighbour outside the segment: its column and, for
@@ -99,6 +101,14 @@ impl Crop {
         for r in &rows {
             edge_rows.push(edge_rows[edge_rows.len() - 1] + r.len() as u32);
         }
+        let spans = inside
+            .chunks_exact(w.max(1))
+            .map(|row| {
+                let first = row.iter().position(|&i| i).unwrap_or(0);
+                let end = row.iter().rposition(|&i| i).map_or(0, |x| x + 1);
+                (first as u32, end.max(first) as u32)
+            })
+            .collect();
         Self {
             w,
             h,
@@ -106,6 +116,7 @@ impl Crop {
             outside,
             edges: rows.concat(),
             edge_rows,
+            spans,
         }
     }
 
@@ -237,17 +248,45 @@ fn crop_row(
 /// (`rows`; zeros beyond the crop), the row's outside counts and its edges.
 /// `vs`: scratch of at least `w + 2`.
 #[inline(always)]
-fn pass_row(rows: [&[f32]; 3], outside: &[u8], edges: &[Edge], vs: &mut [f32], out: &mut [f32]) {
+fn pass_row(
+    rows: [&[f32]; 3],
+    (x0, x1): (usize, usize),
+    outside: &[u8],
+    edges: &[Edge],
+    vs: &mut [f32],
+    out: &mut [f32],
+) {
     let [up, mid, down] = rows;
     let w = mid.len();
+    if x0 >= x1 {
+        return;
+    }
+    // vs[1 + x]: the column sum at x, for x in x0 − 1..=x1 (0 beyond the crop).
+    let (lo, hi) = (x0.saturating_sub(1), (x1 + 1).min(w));
     let vs = &mut vs[..w + 2];
-    vs[0] = 0.0;
-    vs[w + 1] = 0.0;
-    for (((v, &m), &u), &d) in vs[1..w + 1].iter_mut().zip(mid).zip(up).zip(down) {
+    vs[lo] = 0.0;
+    vs[hi + 1] = 0.0;
+    for (((v, &m), &u), &d) in vs[lo + 1..hi + 1]
+        .iter_mut()
+        .zip(&mid[lo..hi])
+        .zip(&up[lo..hi])
+        .zip(&down[lo..hi])
+    {
         *v = (m + u) + d;
     }
-    let (left, centre, right) = (&vs[..w], &vs[1..w + 1], &vs[2..w + 2]);
-    for ((((d, &l), &m), &r), &o) in out.iter_mut().zip(left).zip(centre).zip(right).zip(outside) {
+    let n = x1 - x0;
+    let (left, centre, right) = (
+        &vs[x0..x0 + n],
+        &vs[x0 + 1..x0 + 1 + n],
+        &vs[x0 + 2..x0 + 2 + n],
+    );
+    for ((((d, &l), &m), &r), &o) in out[x0..x1]
+        .iter_mut()
+        .zip(left)
+        .zip(centre)
+        .zip(right)
+        .zip(&outside[x0..x1])
+    {
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
@@ -323,7 +362,7 @@ fn band(crop: &Crop, src: &[f32], k: usize, y0: usize, dst: &mut [f32], s: &mut 
             } else {
                 &mut level[(r % 3) * w..(r % 3 + 1) * w]
             };
-            pass_row(rows, outside, edges(r), vs, out);
+            pass_row(rows, (0, w), outside, edges(r), vs, out);
         }
     }
 }
@@ -333,7 +372,7 @@ const BAND_ROWS: usize = 64;
 
 /// Passes fused per sweep: as many as keep the rings within ~256 KiB.
 fn fused(w: usize) -> usize {
-    (1 + (1 << 16) / (3 * w.max(1))).clamp(2, 16)
+    (1 + (1 << 17) / (3 * w.max(1))).clamp(2, 16)
 }
 
 /// One pass of a small crop (in cache anyway) from `crop.z` into `dst`.
@@ -359,8 +398,10 @@ fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
         };
         let edges = &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
         let rows = [up, &src[r * w..(r + 1) * w], down];
+        let (x0, x1) = crop.spans[r];
         pass_row(
             rows,
+            (x0 as usize, x1 as usize),
             &crop.outside[r * w..(r + 1) * w],
             edges,
             &mut s.vs,
