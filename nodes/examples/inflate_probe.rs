@@ -27,6 +27,19 @@ fn main() {
     let labels = peer_scene_labels(w, h);
     let cancel = CancelToken::new();
     let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+    if args.get(3).is_some_and(|a| a == "hash") {
+        // Checksums of the output bits, to compare two versions.
+        let cancel = CancelToken::new();
+        let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
+        for method in [Method::Fast, Method::Literal] {
+            let z = z_rough_iterations(&labels, n, method, &ctx).unwrap();
+            let sum = z.data().iter().fold(0u64, |a, v| {
+                a.rotate_left(5) ^ u64::from(v.to_bits()).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            });
+            println!("{method:?} {w}x{h} n={n}: {sum:016x}");
+        }
+        return;
+    }
     let prof = args.get(3).is_some_and(|a| a == "prof");
     let prof1 = args.get(3).is_some_and(|a| a == "prof1");
     let pool_only = args.get(3).is_some_and(|a| a == "pool");
