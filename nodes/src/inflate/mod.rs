@@ -169,12 +169,11 @@ fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
         }
     }
     let mut z = edt::edt_crop(cw, ch, &inside);
-    let mut radius = 0f32;
     for (z, &i) in z.iter_mut().zip(&inside) {
         // The crack lies half a pixel beyond the nearest outline pixel centre.
         *z = if i { *z + 0.5 } else { 0.0 };
-        radius = radius.max(*z);
     }
+    let radius = smooth::max_of(&z);
     (Crop::new(cw, ch, &inside, z), radius)
 }
 
