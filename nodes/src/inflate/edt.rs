@@ -55,8 +55,8 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
-        || (vec![(0i64, 0i64); w], vec![(0i64, 1i64); w + 1], Vec::new()),
-        |(v, z, sq), (y, dst)| envelope(g.row(y), (v, z, sq), dst),
+        || Envelope::new(w),
+        |e, (y, dst)| envelope(g.row(y), e, dst),
     );
     out
 }
@@ -115,21 +115,12 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
             *p = *v;
         }
     }
-    let scratch = || {
-        (
-            vec![0u32; w],
-            vec![(0i64, 0i64); w],
-            vec![(0i64, 1i64); w + 1],
-            Vec::new(),
-        )
-    };
-    #[allow(clippy::type_complexity)]
-    let row = |(g, v, z, sq): &mut (Vec<u32>, Vec<(i64, i64)>, Vec<(i64, i64)>, Vec<f64>),
-               d: &mut [f32]| {
+    let scratch = || (vec![0u32; w], Envelope::new(w));
+    let row = |(g, e): &mut (Vec<u32>, Envelope), d: &mut [f32]| {
         for (g, &c) in g.iter_mut().zip(d.iter()) {
             *g = if c.is_finite() { c as u32 } else { u32::MAX };
         }
-        envelope(g, (v, z, sq), d);
+        envelope(g, e, d);
     };
     if w * h >= 1 << 16 {
         d.par_chunks_exact_mut(w)
@@ -144,6 +135,26 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
     d
 }
 
+/// Scratch of [`envelope`] for rows of `w` pixels.
+struct Envelope {
+    /// The envelope's parabolas: apex `q` and `g[q]² + q²`.
+    v: Vec<(i64, i64)>,
+    /// Where each parabola begins, as a fraction `num/den`.
+    z: Vec<(i64, i64)>,
+    /// Squared distances of the row.
+    sq: Vec<f64>,
+}
+
+impl Envelope {
+    fn new(w: usize) -> Self {
+        Self {
+            v: vec![(0, 0); w],
+            z: vec![(0, 1); w + 1],
+            sq: Vec::with_capacity(w),
+        }
+    }
+}
+
 /// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
 ///
 /// Integer arithmetic throughout: the intersection of two parabolas is the
@@ -153,11 +164,8 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
     "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
     "x86_64+avx2+fma"
 ))]
-fn envelope(
-    g: &[u32],
-    (v, z, sq): (&mut [(i64, i64)], &mut [(i64, i64)], &mut Vec<f64>),
-    dst: &mut [f32],
-) {
+fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32]) {
+    let Envelope { v, z, sq } = s;
     // v: the envelope's parabolas (apex q, g[q]² + q²); z: where each begins.
     let mut k = 0usize;
     let mut count = 0usize;
@@ -193,7 +201,6 @@ fn envelope(
         return;
     }
     // Squared distances first (exact in f64), then one vectorisable sqrt loop.
-    let sq = sq;
     sq.resize(dst.len(), 0.0);
     let mut k = 0usize;
     for (x, d) in sq.iter_mut().enumerate() {
