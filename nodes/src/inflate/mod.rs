@@ -37,7 +37,10 @@
 //! worth of diffusion each), recursively, then bilinear prolongation and a
 //! few literal iterations at the fine level to restore the boundary layer
 //! along the true outline. See [`smooth_fast`] for its accuracy. `literal`
-//! runs the paper's iteration as written.
+//! runs the paper's iteration as written. The distance transform is taken
+//! per segment on its bounding box (exact, see `crop_of`), and every segment
+//! (distance, smoothing, writing its pixels) is one task, so the segments
+//! run in parallel and each large one in parallel bands.
 
 mod edt;
 mod smooth;

@@ -19,6 +19,16 @@
 //! counts (the node divides every segment by its maximum), each segment is
 //! rescaled to a maximum of 1 every [`RENORMALISE_EVERY`] passes, which
 //! changes nothing but keeps small segments from underflowing `f32`.
+//!
+//! **Speed.** A pass is row-local (row `r` needs rows `r − 1..=r + 1` of the
+//! previous pass, and its edges only mirror pixels of those rows), so on
+//! large crops several passes stream through the rows together, each pass
+//! keeping a ring of three rows, in bands of rows computed in parallel
+//! ([`band`]); small crops, in cache anyway, run one pass at a time over each
+//! row's span of the segment ([`single`]). Both are compiled for AVX2 and
+//! AVX-512 too and picked at run time. Every variant does the same
+//! operations in the same order on every pixel, so the result is the same
+//! bit for bit whatever the split, the thread count or the vector width.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
