@@ -55,10 +55,104 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     // Row pass: lower envelope of parabolas.
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
-        || (vec![0usize; w], vec![(0i64, 1i64); w + 1]),
-        |(v, z), (y, dst)| envelope(g.row(y), v, z, dst),
+        || Envelope::new(w),
+        |e, (y, dst)| envelope(g.row(y), e, dst),
     );
     out
+}
+
+/// The distance of every pixel of a `w × h` crop to the nearest pixel of
+/// `inside` with a 4-neighbour outside it (or outside the crop), as [`edt`]
+/// of those pixels. The column pass runs on one thread (it is a small part
+/// of the work), the rows in parallel on large crops. The vertical
+/// distances are held in the result itself (small integers, exact in `f32`).
+pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
+    let mut d = vec![f32::INFINITY; w * h];
+    if w == 0 || h == 0 {
+        return d;
+    }
+    let mut prev = vec![f32::INFINITY; w];
+    let none = vec![false; w];
+    // Per row: whether the pixel and its four neighbours are all inside.
+    let mut all = vec![false; w];
+    for (r, row) in d.chunks_exact_mut(w).enumerate() {
+        let mid = &inside[r * w..(r + 1) * w];
+        let up = if r > 0 {
+            &inside[(r - 1) * w..r * w]
+        } else {
+            &none
+        };
+        let down = if r + 1 < h {
+            &inside[(r + 1) * w..(r + 2) * w]
+        } else {
+            &none
+        };
+        all.fill(false);
+        if w > 2 {
+            let (l, m, rt) = (&mid[..w - 2], &mid[1..w - 1], &mid[2..]);
+            let (u, dn) = (&up[1..w - 1], &down[1..w - 1]);
+            for (((((a, &l), &m), &r), &u), &d) in all[1..w - 1]
+                .iter_mut()
+                .zip(l)
+                .zip(m)
+                .zip(rt)
+                .zip(u)
+                .zip(dn)
+            {
+                *a = l & m & r & u & d;
+            }
+        }
+        for (((v, p), &m), &a) in row.iter_mut().zip(prev.iter_mut()).zip(mid).zip(&all) {
+            // A source: inside, with a neighbour outside.
+            *v = if m & !a { 0.0 } else { *p + 1.0 };
+            *p = *v;
+        }
+    }
+    prev.fill(f32::INFINITY);
+    for row in d.chunks_exact_mut(w).rev() {
+        for (v, p) in row.iter_mut().zip(prev.iter_mut()) {
+            *v = v.min(*p + 1.0);
+            *p = *v;
+        }
+    }
+    let scratch = || (vec![0u32; w], Envelope::new(w));
+    let row = |(g, e): &mut (Vec<u32>, Envelope), d: &mut [f32]| {
+        for (g, &c) in g.iter_mut().zip(d.iter()) {
+            *g = if c.is_finite() { c as u32 } else { u32::MAX };
+        }
+        envelope(g, e, d);
+    };
+    if w * h >= 1 << 16 {
+        d.par_chunks_exact_mut(w)
+            .with_min_len(16)
+            .for_each_init(scratch, row);
+    } else {
+        let mut s = scratch();
+        for r in d.chunks_exact_mut(w) {
+            row(&mut s, r);
+        }
+    }
+    d
+}
+
+/// Scratch of [`envelope`] for rows of `w` pixels.
+struct Envelope {
+    /// The envelope's parabolas: apex `q` and `g[q]² + q²`.
+    v: Vec<(i64, i64)>,
+    /// Where each parabola begins, as a fraction `num/den`.
+    z: Vec<(i64, i64)>,
+    /// Squared distances of the row.
+    sq: Vec<f64>,
+}
+
+impl Envelope {
+    fn new(w: usize) -> Self {
+        Self {
+            v: vec![(0, 0); w],
+            z: vec![(0, 1); w + 1],
+            sq: Vec::with_capacity(w),
+        }
+    }
 }
 
 /// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
@@ -66,34 +160,37 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
 /// Integer arithmetic throughout: the intersection of two parabolas is the
 /// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
 /// ~10¹² for a 20 MP image), so there is no division and no rounding.
-fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
-    let f = |q: usize| {
-        let d = i64::from(g[q]);
-        d * d
-    };
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32]) {
+    let Envelope { v, z, sq } = s;
+    // v: the envelope's parabolas (apex q, g[q]² + q²); z: where each begins.
     let mut k = 0usize;
     let mut count = 0usize;
     for (q, &gq) in g.iter().enumerate() {
         if gq == u32::MAX {
             continue;
         }
+        let (qi, gi) = (q as i64, i64::from(gq));
+        let fq = gi * gi + qi * qi;
         if count == 0 {
-            v[0] = q;
+            v[0] = (qi, fq);
             count = 1;
             continue;
         }
-        let fq = f(q) + (q * q) as i64;
         loop {
-            let p = v[k];
-            let num = fq - (f(p) + (p * p) as i64);
-            let den = 2 * (q as i64 - p as i64);
+            let (p, fp) = v[k];
+            let num = fq - fp;
+            let den = 2 * (qi - p);
             // z[0] = −∞, so the envelope never pops its first parabola.
             if k > 0 && num * z[k].1 <= z[k].0 * den {
                 k -= 1;
                 continue;
             }
             k += 1;
-            v[k] = q;
+            v[k] = (qi, fq);
             z[k] = (num, den);
             count = k + 1;
             break;
@@ -103,14 +200,19 @@ fn envelope(g: &[u32], v: &mut [usize], z: &mut [(i64, i64)], dst: &mut [f32]) {
         dst.fill(f32::MAX);
         return;
     }
+    // Squared distances first (exact in f64), then one vectorisable sqrt loop.
+    sq.resize(dst.len(), 0.0);
     let mut k = 0usize;
-    for (x, d) in dst.iter_mut().enumerate() {
+    for (x, d) in sq.iter_mut().enumerate() {
         let xi = x as i64;
         while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
             k += 1;
         }
-        let p = v[k];
-        let dx = xi - p as i64;
-        *d = ((dx * dx + f(p)) as f64).sqrt() as f32;
+        // (x − p)² + g[p]² = x² − 2xp + (g[p]² + p²).
+        let (p, fp) = v[k];
+        *d = (xi * (xi - 2 * p) + fp) as f64;
+    }
+    for (d, &s) in dst.iter_mut().zip(sq.iter()) {
+        *d = s.sqrt() as f32;
     }
 }

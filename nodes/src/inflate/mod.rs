@@ -37,12 +37,15 @@
 //! worth of diffusion each), recursively, then bilinear prolongation and a
 //! few literal iterations at the fine level to restore the boundary layer
 //! along the true outline. See [`smooth_fast`] for its accuracy. `literal`
-//! runs the paper's iteration as written.
+//! runs the paper's iteration as written. The distance transform is taken
+//! per segment on its bounding box (exact, see `crop_of`), and every segment
+//! (distance, smoothing, writing its pixels) is one task, so the segments
+//! run in parallel and each large one in parallel bands.
 
 mod edt;
 mod smooth;
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
@@ -150,31 +153,30 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
 
 /// One segment's crop: membership, initial heights (distance to the crack)
 /// and its inscribed radius.
-fn crop_of(labels: &Labels, dist: &Raster<f32>, s: usize, b: [usize; 4]) -> (Crop, f32) {
+///
+/// The distance to the outline is computed on the crop alone: the nearest
+/// outline pixel of a pixel `p` of the segment can always be taken among the
+/// segment's own outline pixels (those with a 4-neighbour outside it or the
+/// image), which lie in its bounding box. For, on a staircase path from `p`
+/// to any pixel `q` outside the segment inside the rectangle they span, the
+/// last pixel in the segment is such a pixel, and it is no farther from `p`
+/// than `q`. So this is [`edt`] of [`outline_mask`], restricted to the segment.
+fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
     let label = labels.segments[s].label;
     let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
     let mut inside = vec![false; cw * ch];
-    let mut z = vec![0f32; cw * ch];
-    let radius = inside
-        .par_chunks_mut(cw)
-        .zip(z.par_chunks_mut(cw))
-        .enumerate()
-        .with_min_len(64)
-        .map(|(r, (irow, zrow))| {
-            let y = b[1] + r;
-            let (lr, dr) = (&labels.raster.row(y)[b[0]..b[2]], &dist.row(y)[b[0]..b[2]]);
-            let mut radius = 0f32;
-            for (((i, z), &l), &d) in irow.iter_mut().zip(zrow.iter_mut()).zip(lr).zip(dr) {
-                if l == label {
-                    // The crack lies half a pixel beyond the nearest outline pixel centre.
-                    *i = true;
-                    *z = d + 0.5;
-                    radius = radius.max(*z);
-                }
-            }
-            radius
-        })
-        .reduce(|| 0.0, f32::max);
+    for (r, irow) in inside.chunks_exact_mut(cw).enumerate() {
+        let lr = &labels.raster.row(b[1] + r)[b[0]..b[2]];
+        for (i, &l) in irow.iter_mut().zip(lr) {
+            *i = l == label;
+        }
+    }
+    let mut z = edt::edt_crop(cw, ch, &inside);
+    for (z, &i) in z.iter_mut().zip(&inside) {
+        // The crack lies half a pixel beyond the nearest outline pixel centre.
+        *z = if i { *z + 0.5 } else { 0.0 };
+    }
+    let radius = smooth::max_of(&z);
     (Crop::new(cw, ch, &inside, z), radius)
 }
 
@@ -186,11 +188,8 @@ pub fn z_rough_iterations(
     ctx: &EvalCtx<'_>,
 ) -> Result<Raster<f32>, NodeError> {
     let (w, h) = labels.raster.size();
-    let fixed = outline_mask(&labels.raster);
-    ctx.progress(0.02)?;
-    let dist = edt(&fixed);
-    ctx.progress(0.1)?;
     let boxes = bounding_boxes(labels);
+    ctx.progress(0.02)?;
     let total: f64 = boxes
         .iter()
         .flatten()
@@ -203,56 +202,62 @@ pub fn z_rough_iterations(
             }
         })
         .sum();
-    let progress = |f: f32| ctx.progress(0.1 + 0.85 * f);
+    let progress = |f: f32| ctx.progress(0.02 + 0.93 * f);
     let meter = Meter::new(total, &progress);
-    let crops: Vec<([usize; 4], Crop)> = boxes
-        .par_iter()
-        .enumerate()
-        .filter_map(|(s, b)| b.map(|b| (s, b)))
-        .map(|(s, b)| {
-            let (mut crop, radius) = crop_of(labels, &dist, s, b);
-            match method {
-                Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
-                Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
-            }
-            Ok((b, crop))
-        })
-        .collect::<Result<_, NodeError>>()?;
-    Ok(assemble(w, h, &crops))
+    // Each segment writes its own pixels into the output as soon as it is
+    // done (the segments are disjoint, so the order does not matter), which
+    // frees its crop at once; the rows are split into bands, each behind a lock.
+    let mut out = vec![0f32; w * h];
+    {
+        let bands: Vec<Mutex<&mut [f32]>> =
+            out.chunks_mut(BAND * w.max(1)).map(Mutex::new).collect();
+        boxes
+            .par_iter()
+            .enumerate()
+            .filter_map(|(s, b)| b.map(|b| (s, b)))
+            .try_for_each(|(s, b)| {
+                let (mut crop, radius) = crop_of(labels, s, b);
+                match method {
+                    Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
+                    Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
+                }
+                write(&bands, w, b, &crop);
+                Ok::<(), NodeError>(())
+            })?;
+    }
+    Ok(Raster::from_vec(w, h, out).expect("the output has w × h pixels"))
 }
 
-/// Writes every segment's crop into one raster, divided by the segment's maximum.
-fn assemble(w: usize, h: usize, crops: &[([usize; 4], Crop)]) -> Raster<f32> {
-    const BAND: usize = 64;
-    let scale: Vec<f32> = crops.iter().map(|(_, c)| c.max()).collect();
-    let mut out = Raster::filled(w, h, 0f32);
-    if w == 0 || h == 0 {
-        return out;
+/// Rows per lock of the output.
+const BAND: usize = 64;
+
+/// Writes a segment's crop (box `b`) into the output bands, divided by its maximum.
+fn write(bands: &[Mutex<&mut [f32]>], w: usize, b: [usize; 4], crop: &Crop) {
+    let m = crop.max();
+    if m <= 0.0 || !m.is_finite() {
+        return;
     }
-    out.data_mut()
-        .par_chunks_mut(BAND * w)
+    let inv = 1.0 / m;
+    for (band, lock) in bands
+        .iter()
         .enumerate()
-        .for_each(|(band, rows)| {
-            let (y0, y1) = (band * BAND, band * BAND + rows.len() / w);
-            for ((b, crop), &m) in crops.iter().zip(&scale) {
-                if b[3] <= y0 || b[1] >= y1 || m <= 0.0 || !m.is_finite() {
-                    continue;
-                }
-                for y in b[1].max(y0)..b[3].min(y1) {
-                    let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
-                    let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
-                    let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
-                    let inv = 1.0 / m;
-                    for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
-                        if o != smooth::OUTSIDE {
-                            // The maximum itself maps to exactly 1.
-                            *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
-                        }
-                    }
+        .take(b[3].div_ceil(BAND))
+        .skip(b[1] / BAND)
+    {
+        let y0 = band * BAND;
+        let mut rows = lock.lock().unwrap_or_else(|e| e.into_inner());
+        for y in b[1].max(y0)..b[3].min(y0 + BAND) {
+            let r = (y - b[1]) * crop.w..(y - b[1] + 1) * crop.w;
+            let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
+            let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
+            for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
+                if o != smooth::OUTSIDE {
+                    // The maximum itself maps to exactly 1.
+                    *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
                 }
             }
-        });
-    out
+        }
+    }
 }
 
 /// Z_rough: the inflated and smoothed height of every segment, in [0, 1]

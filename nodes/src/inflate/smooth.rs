@@ -19,6 +19,16 @@
 //! counts (the node divides every segment by its maximum), each segment is
 //! rescaled to a maximum of 1 every [`RENORMALISE_EVERY`] passes, which
 //! changes nothing but keeps small segments from underflowing `f32`.
+//!
+//! **Speed.** A pass is row-local (row `r` needs rows `r − 1..=r + 1` of the
+//! previous pass, and its edges only mirror pixels of those rows), so on
+//! large crops several passes stream through the rows together, each pass
+//! keeping a ring of three rows, in bands of rows computed in parallel
+//! ([`band`]); small crops, in cache anyway, run one pass at a time over each
+//! row's span of the segment ([`single`]). Both are compiled for AVX2 and
+//! AVX-512 too and picked at run time. Every variant does the same
+//! operations in the same order on every pixel, so the result is the same
+//! bit for bit whatever the split, the thread count or the vector width.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -57,10 +67,30 @@ pub struct Crop {
     pub z: Vec<f32>,
     /// Per pixel: [`OUTSIDE`], or the number (0–8) of its 3×3 neighbours outside the segment.
     pub outside: Vec<u8>,
-    /// Pixels with a neighbour outside: index, and for each outside neighbour
-    /// the pixel whose height mirrors it (`u32::MAX` pads the list).
-    boundary: Vec<(u32, [u32; 8])>,
+    /// Pixels with a neighbour outside, row by row (see [`Edge`]).
+    edges: Vec<Edge>,
+    /// Row `y`'s edges are `edges[edge_rows[y]..edge_rows[y + 1]]`.
+    edge_rows: Vec<u32>,
+    /// Per row, the columns from its first to past its last pixel in the segment.
+    spans: Vec<(u32, u32)>,
 }
+
+/// A pixel with a 3×3 neighbour outside the segment: its column and, for
+/// each outside neighbour in window order, the pixel whose height mirrors it
+/// across the crack ([`SELF`], [`LEFT`], [`RIGHT`], [`UP`] or [`DOWN`] of it).
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    x: u32,
+    n: u8,
+    mirrors: [u8; 8],
+}
+
+const SELF: u8 = 0;
+const LEFT: u8 = 1;
+const RIGHT: u8 = 2;
+const UP: u8 = 3;
+const DOWN: u8 = 4;
+const PAD: u8 = 5;
 
 /// Marks a pixel that does not belong to the crop's segment.
 pub const OUTSIDE: u8 = 255;
@@ -69,19 +99,34 @@ impl Crop {
     /// A crop from a membership mask and initial heights.
     pub fn new(w: usize, h: usize, inside: &[bool], mut z: Vec<f32>) -> Self {
         let mut outside = vec![OUTSIDE; w * h];
-        let boundary: Vec<Vec<(u32, [u32; 8])>> = outside
+        let rows: Vec<Vec<Edge>> = outside
             .par_chunks_mut(w.max(1))
             .zip(z.par_chunks_mut(w.max(1)))
             .enumerate()
             .with_min_len(64)
             .map(|(y, (orow, zrow))| crop_row(w, h, inside, y, orow, zrow))
             .collect();
+        let mut edge_rows = Vec::with_capacity(h + 1);
+        edge_rows.push(0u32);
+        for r in &rows {
+            edge_rows.push(edge_rows[edge_rows.len() - 1] + r.len() as u32);
+        }
+        let spans = inside
+            .chunks_exact(w.max(1))
+            .map(|row| {
+                let first = row.iter().position(|&i| i).unwrap_or(0);
+                let end = row.iter().rposition(|&i| i).map_or(0, |x| x + 1);
+                (first as u32, end.max(first) as u32)
+            })
+            .collect();
         Self {
             w,
             h,
             z,
             outside,
-            boundary: boundary.concat(),
+            edges: rows.concat(),
+            edge_rows,
+            spans,
         }
     }
 
@@ -92,7 +137,7 @@ impl Crop {
 
     /// The largest height (0 for none).
     pub fn max(&self) -> f32 {
-        max_of(self.z.iter().copied())
+        max_of(&self.z)
     }
 
     /// Divides by the maximum (when positive).
@@ -105,14 +150,27 @@ impl Crop {
     }
 }
 
-/// The maximum of non-negative values (0 for none), in eight lanes so it
+/// The maximum of non-negative values (0 for none), in sixteen lanes so it
 /// vectorises (`f32::max` folded one by one does not). Order-independent.
-pub fn max_of(values: impl Iterator<Item = f32>) -> f32 {
-    let mut lanes = [0f32; 8];
-    let mut i = 0;
-    for v in values {
-        lanes[i] = if v > lanes[i] { v } else { lanes[i] };
-        i = (i + 1) & 7;
+pub fn max_of(values: &[f32]) -> f32 {
+    max_with(values, values, |v, _| v)
+}
+
+/// The maximum of `f(a, b)` over pairs (non-negative; 0 for none), as [`max_of`].
+#[inline(always)]
+fn max_with(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut lanes = [0f32; 16];
+    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for ((l, &u), &v) in lanes.iter_mut().zip(x).zip(y) {
+            let m = f(u, v);
+            *l = if m > *l { m } else { *l };
+        }
+    }
+    for ((l, &u), &v) in lanes.iter_mut().zip(ra).zip(rb) {
+        let m = f(u, v);
+        *l = if m > *l { m } else { *l };
     }
     lanes.iter().copied().fold(0.0, f32::max)
 }
@@ -129,7 +187,7 @@ fn crop_row(
     y: usize,
     orow: &mut [u8],
     zrow: &mut [f32],
-) -> Vec<(u32, [u32; 8])> {
+) -> Vec<Edge> {
     let at = |x: isize, y: isize| {
         x >= 0
             && y >= 0
@@ -162,7 +220,7 @@ fn crop_row(
         }
         let (xi, yi) = (x as isize, y as isize);
         let mut c = 0u8;
-        let mut mirrors = [u32::MAX; 8];
+        let mut mirrors = [PAD; 8];
         for dy in -1..=1isize {
             for dx in -1..=1isize {
                 if at(xi + dx, yi + dy) {
@@ -171,87 +229,212 @@ fn crop_row(
                 // Reflect across the crack that separates p from q: a
                 // diagonal q mirrors onto the axis neighbour that is inside
                 // when the other one is outside; otherwise onto p.
-                let (mx, my) = if dx != 0 && dy != 0 {
+                let mirror = if dx != 0 && dy != 0 {
                     match (at(xi + dx, yi), at(xi, yi + dy)) {
-                        (false, true) => (xi, yi + dy),
-                        (true, false) => (xi + dx, yi),
-                        _ => (xi, yi),
+                        (false, true) if dy < 0 => UP,
+                        (false, true) => DOWN,
+                        (true, false) if dx < 0 => LEFT,
+                        (true, false) => RIGHT,
+                        _ => SELF,
                     }
                 } else {
-                    (xi, yi)
+                    SELF
                 };
-                mirrors[c as usize] = (my as usize * w + mx as usize) as u32;
+                mirrors[c as usize] = mirror;
                 c += 1;
             }
         }
         *o = c;
-        boundary.push(((y * w + x) as u32, mirrors));
+        boundary.push(Edge {
+            x: x as u32,
+            n: c,
+            mirrors,
+        });
     }
     boundary
 }
 
-/// Columns `x0..x1` of row `y` of one pass (`vs`: scratch of at least `x1 − x0 + 2`).
-fn pass_span(
-    src: &[f32],
-    outside: &[u8],
-    (w, h): (usize, usize),
-    y: usize,
+/// One row of a pass: `out` from the rows above, at and below it
+/// (`rows`; zeros beyond the crop), the row's outside counts and its edges.
+/// `vs`: scratch of at least `w + 2`.
+#[inline(always)]
+fn pass_row(
+    rows: [&[f32]; 3],
     (x0, x1): (usize, usize),
+    outside: &[u8],
+    edges: &[Edge],
     vs: &mut [f32],
     out: &mut [f32],
 ) {
-    let n = x1 - x0;
+    let [up, mid, down] = rows;
+    let w = mid.len();
+    if x0 >= x1 {
+        return;
+    }
+    // vs[1 + x]: the column sum at x, for x in x0 − 1..=x1 (0 beyond the crop).
     let (lo, hi) = (x0.saturating_sub(1), (x1 + 1).min(w));
-    let off = lo + 1 - x0;
-    let row = |yy: usize| &src[yy * w + lo..yy * w + hi];
-    let vs = &mut vs[..n + 2];
-    let inner = &mut vs[off..off + (hi - lo)];
-    inner.copy_from_slice(row(y));
-    if y > 0 {
-        inner.iter_mut().zip(row(y - 1)).for_each(|(v, a)| *v += a);
+    let vs = &mut vs[..w + 2];
+    vs[lo] = 0.0;
+    vs[hi + 1] = 0.0;
+    for (((v, &m), &u), &d) in vs[lo + 1..hi + 1]
+        .iter_mut()
+        .zip(&mid[lo..hi])
+        .zip(&up[lo..hi])
+        .zip(&down[lo..hi])
+    {
+        *v = (m + u) + d;
     }
-    if y + 1 < h {
-        inner.iter_mut().zip(row(y + 1)).for_each(|(v, b)| *v += b);
-    }
-    if x0 == 0 {
-        vs[0] = 0.0;
-    }
-    if x1 == w {
-        vs[n + 1] = 0.0;
-    }
-    let o = &outside[y * w + x0..y * w + x1];
-    let (left, mid, right) = (&vs[..n], &vs[1..n + 1], &vs[2..n + 2]);
-    for ((((d, &l), &m), &r), &o) in out[x0..x1].iter_mut().zip(left).zip(mid).zip(right).zip(o) {
+    let n = x1 - x0;
+    let (left, centre, right) = (
+        &vs[x0..x0 + n],
+        &vs[x0 + 1..x0 + 1 + n],
+        &vs[x0 + 2..x0 + 2 + n],
+    );
+    for ((((d, &l), &m), &r), &o) in out[x0..x1]
+        .iter_mut()
+        .zip(left)
+        .zip(centre)
+        .zip(right)
+        .zip(&outside[x0..x1])
+    {
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
+    // Outside neighbours counted 0 above; they are the mirrored heights, negated.
+    // Heights are never negative, so the padding zeros change no sum.
+    for e in edges {
+        let x = e.x as usize;
+        let left = if x > 0 { mid[x - 1] } else { 0.0 };
+        let right = mid.get(x + 1).copied().unwrap_or(0.0);
+        let v = [mid[x], left, right, up[x], down[x], 0.0];
+        let mut ghosts = v[usize::from(e.mirrors[0])];
+        for &m in &e.mirrors[1..usize::from(e.n)] {
+            ghosts += v[usize::from(m)];
+        }
+        let d = &mut out[x];
+        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+    }
 }
 
-/// One pass from `crop.z` into `dst`.
-fn pass(crop: &Crop, dst: &mut [f32]) {
+/// Scratch of one band of [`passes`]: per intermediate level three rows
+/// (a ring), the row sums, and a row of zeros.
+#[derive(Default)]
+struct Scratch {
+    ring: Vec<f32>,
+    vs: Vec<f32>,
+    zeros: Vec<f32>,
+}
+
+/// `k` passes of the rows `y0..y0 + dst.len()/w` of the crop, from `src`
+/// into `dst`. The rows stream through the passes (row `r` of pass `j`
+/// as soon as rows `r − 1..=r + 1` of pass `j − 1` exist), each pass
+/// keeping three rows in a ring, so the data stay in cache for all `k`.
+/// A band also computes the `k − j` rows on either side of it that pass `j`
+/// needs, exactly as its neighbour does, so the bands are independent and
+/// the result does not depend on how the rows are split. Compiled for AVX2
+/// and AVX-512 too and dispatched at run time: only the vector width
+/// changes, not the operations, so the results are bit-identical.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn band(crop: &Crop, src: &[f32], k: usize, y0: usize, dst: &mut [f32], s: &mut Scratch) {
     let (w, h) = (crop.w, crop.h);
-    let row = |vs: &mut Vec<f32>, y: usize, out: &mut [f32]| {
-        pass_span(&crop.z, &crop.outside, (w, h), y, (0, w), vs, out);
-    };
-    if w * h >= PAR_PIXELS {
-        dst.par_chunks_exact_mut(w)
-            .enumerate()
-            .for_each_init(|| vec![0f32; w + 2], |vs, (y, out)| row(vs, y, out));
-    } else {
-        let mut vs = vec![0f32; w + 2];
-        for (y, out) in dst.chunks_exact_mut(w).enumerate() {
-            row(&mut vs, y, out);
+    let y1 = y0 + dst.len() / w;
+    s.ring.resize(3 * w * (k - 1), 0.0);
+    s.vs.resize(w + 2, 0.0);
+    s.zeros.resize(w, 0.0);
+    let Scratch { ring, vs, zeros } = s;
+    let lo = |j: usize| y0.saturating_sub(k - j);
+    let hi = |j: usize| h.min(y1 + k - j);
+    let edges = |r: usize| &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
+    for t in lo(1) + 1..y1 + k {
+        for j in 1..=k {
+            let Some(r) = t.checked_sub(j).filter(|r| (lo(j)..hi(j)).contains(r)) else {
+                continue;
+            };
+            let (below, level) = ring.split_at_mut(3 * w * (j - 1));
+            // Rows of the previous pass: `src` itself, or that pass's ring.
+            let prev = |rr: usize| -> &[f32] {
+                if j == 1 {
+                    &src[rr * w..(rr + 1) * w]
+                } else {
+                    let b = 3 * w * (j - 2) + (rr % 3) * w;
+                    &below[b..b + w]
+                }
+            };
+            let up = if r > 0 { prev(r - 1) } else { &zeros[..] };
+            let down = if r + 1 < h { prev(r + 1) } else { &zeros[..] };
+            let rows = [up, prev(r), down];
+            let outside = &crop.outside[r * w..(r + 1) * w];
+            let out = if j == k {
+                &mut dst[(r - y0) * w..(r - y0 + 1) * w]
+            } else {
+                &mut level[(r % 3) * w..(r % 3 + 1) * w]
+            };
+            pass_row(rows, (0, w), outside, edges(r), vs, out);
         }
     }
-    // Outside neighbours counted 0 above; they are the mirrored heights, negated.
-    for (i, mirrors) in &crop.boundary {
-        let ghosts: f32 = mirrors
-            .iter()
-            .take_while(|&&m| m != u32::MAX)
-            .map(|&m| crop.z[m as usize])
-            .sum();
-        let d = &mut dst[*i as usize];
-        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+}
+
+/// Rows per band of [`passes`] on large crops.
+const BAND_ROWS: usize = 64;
+
+/// Passes fused per sweep: as many as keep the rings within ~256 KiB.
+fn fused(w: usize) -> usize {
+    (1 + (1 << 17) / (3 * w.max(1))).clamp(2, 16)
+}
+
+/// One pass of a small crop (in cache anyway) from `crop.z` into `dst`.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
+    let (w, h) = (crop.w, crop.h);
+    s.vs.resize(w + 2, 0.0);
+    s.zeros.resize(w, 0.0);
+    let src = &crop.z;
+    for (r, out) in dst.chunks_exact_mut(w).enumerate() {
+        let up = if r > 0 {
+            &src[(r - 1) * w..r * w]
+        } else {
+            &s.zeros[..]
+        };
+        let down = if r + 1 < h {
+            &src[(r + 1) * w..(r + 2) * w]
+        } else {
+            &s.zeros[..]
+        };
+        let edges = &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
+        let rows = [up, &src[r * w..(r + 1) * w], down];
+        let (x0, x1) = crop.spans[r];
+        pass_row(
+            rows,
+            (x0 as usize, x1 as usize),
+            &crop.outside[r * w..(r + 1) * w],
+            edges,
+            &mut s.vs,
+            out,
+        );
+    }
+}
+
+/// Crops with fewer pixels run one pass at a time ([`single`]).
+const SMALL_PIXELS: usize = 1 << 15;
+
+/// `k` passes from `crop.z` into `dst`, in parallel bands on large crops.
+fn passes(crop: &Crop, k: usize, dst: &mut [f32]) {
+    let w = crop.w;
+    if crop.w * crop.h >= PAR_PIXELS {
+        let rows = BAND_ROWS.max(4 * k);
+        dst.par_chunks_mut(rows * w)
+            .enumerate()
+            .for_each_init(Scratch::default, |s, (b, d)| {
+                band(crop, &crop.z, k, b * rows, d, s);
+            });
+    } else {
+        band(crop, &crop.z, k, 0, dst, &mut Scratch::default());
     }
 }
 
@@ -292,20 +475,30 @@ pub fn smooth_literal(
     }
     crop.renormalise();
     let mut buf = crop.z.clone();
+    let mut scratch = Scratch::default();
     let mut last = converge.map(|_| crop.z.clone());
     let area = (crop.w * crop.h) as u64;
     let mut i = 0;
     while i < n {
         let step = RENORMALISE_EVERY.min(n - i);
-        for _ in 0..step {
-            pass(crop, &mut buf);
+        let mut done = 0;
+        while done < step {
+            let k = if crop.w * crop.h < SMALL_PIXELS {
+                single(crop, &mut buf, &mut scratch);
+                1
+            } else {
+                let k = fused(crop.w).min(step - done);
+                passes(crop, k, &mut buf);
+                k
+            };
             std::mem::swap(&mut crop.z, &mut buf);
+            done += k;
         }
         i += step;
         crop.renormalise();
         meter.add(area * step as u64)?;
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
-            let change = max_of(prev.iter().zip(&crop.z).map(|(a, b)| (a - b).abs()));
+            let change = max_with(prev, &crop.z, |a, b| (a - b).abs());
             if change <= tol {
                 meter.add(area * (n - i) as u64)?;
                 break;
@@ -452,6 +645,38 @@ fn smooth_level(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fused_banded_passes_equal_single_passes_bit_for_bit() {
+        // Large enough for parallel bands; a wavy outline with holes.
+        let (w, h) = (300, 260);
+        let inside: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let r = (x - 150.0).hypot(y - 130.0);
+                r < 120.0 + 8.0 * (x * 0.1).sin() && (x - 100.0).hypot(y - 100.0) > 9.0
+            })
+            .collect();
+        let z: Vec<f32> = (0..w * h).map(|i| 1.0 + (i % 37) as f32 * 0.1).collect();
+        let crop = Crop::new(w, h, &inside, z);
+        assert!(w * h >= PAR_PIXELS);
+        for k in [1, 2, 5, 16] {
+            let mut want = crop.clone();
+            let mut buf = want.z.clone();
+            for _ in 0..k {
+                single(&want, &mut buf, &mut Scratch::default());
+                std::mem::swap(&mut want.z, &mut buf);
+            }
+            let mut got = vec![0f32; w * h];
+            passes(&crop, k, &mut got);
+            assert!(
+                got.iter()
+                    .zip(&want.z)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{k} passes"
+            );
+        }
+    }
 
     #[test]
     fn restrict_keeps_an_even_boundary_and_breaks_ties_on_a_checkerboard() {
