@@ -399,7 +399,8 @@ fn bench_preview(c: &mut Criterion) {
             marks: vec![],
         })
         .collect();
-    if report() {
+    // `SFS_BENCH_REPORT=lambda` prints only the λ re-runs.
+    if report() && std::env::var("SFS_BENCH_REPORT").is_ok_and(|v| v != "lambda") {
         // Budgets: time and mean angle to the converged normals over the objects.
         let (_, n_ref, _) = sfs(
             &y,
@@ -433,6 +434,8 @@ fn bench_preview(c: &mut Criterion) {
                 sum / k.max(1) as f64
             );
         }
+    }
+    if report() {
         for lambda in [2.25, 4.0] {
             let s = Settings {
                 lambda,

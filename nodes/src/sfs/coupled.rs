@@ -11,14 +11,15 @@
 //! (no trigonometry: the arc's half-angle tangent is
 //! [`super::heights::half_tan`] of the `(sin, cos)` pairs).
 //!
-//! * **N step**: a red-black sweep; each free pixel takes damped Gauss–Newton
-//!   steps on its own `(p, q)` (2 per visit) with backtracking, accepting
-//!   only steps that do not raise its part of `E` — so a sweep never raises
+//! * **N step**: a red-black sweep; each free pixel takes one damped
+//!   Gauss–Newton step on its own `(p, q)` with backtracking, accepting only
+//!   a step that does not raise its part of `E` — so a sweep never raises
 //!   `E`, and pixels of one colour are independent (parallel, deterministic).
-//! * **z step**: the exact minimiser over `z` is Eq. 16 for the current
-//!   normals, solved by multigrid-preconditioned CG warm-started from the
-//!   previous `z` (CG only lowers the quadratic, so `E` never rises).
-//! * **Outer iteration**: 2 N sweeps then a z step; a level stops when the
+//! * **z step**: the minimiser over `z` is Eq. 16 for the current normals,
+//!   solved by multigrid-preconditioned CG warm-started from the previous
+//!   `z`, then over-relaxed by [`Z_OMEGA`] (`E` is quadratic in `z`, so for
+//!   `ω < 2` it still never rises).
+//! * **Outer iteration**: one N sweep then a z step; a level stops when the
 //!   mean change of the normals over D in one outer iteration falls below
 //!   `tolerance_deg`, or after `max_iterations`.
 //!
@@ -37,8 +38,19 @@ pub const P_MAX: f32 = 28.636_25;
 /// Weight of the Eq. 16 coupling (dimensionless: a slope error).
 pub const MU: f32 = 0.3;
 
-/// Gauss–Newton steps per pixel visit.
-const GN_STEPS: usize = 2;
+/// Gauss–Newton steps per pixel visit (a second one changed neither the
+/// outer iterations nor the result, and cost a third of the time).
+const GN_STEPS: usize = 1;
+
+/// N sweeps per outer iteration (per z step): the outer iterations a level
+/// needs hardly depend on it (the N–z coupling sets the pace), so one.
+const N_SWEEPS: usize = 1;
+
+/// Over-relaxation of the z step: `z ← z + ω (z* − z)`. `E` is quadratic in
+/// `z`, so this lowers it by `1 − (1 − ω)²` of the exact step's decrease —
+/// never raises it for `0 < ω < 2` — and on the 20 MP preview's objects it
+/// takes a fifth fewer outer iterations than the exact step (ω = 1).
+pub const Z_OMEGA: f32 = 1.8;
 
 /// Halvings tried by the backtracking.
 const HALVINGS: usize = 5;
@@ -451,11 +463,17 @@ pub fn solve_level(
     for k in 0..max_outer {
         check(k)?;
         let mut ch = 0.0;
-        for _ in 0..2 {
+        for _ in 0..N_SWEEPS {
             ch += n_sweep(field, edges, st, wt);
         }
         sys.rhs_into(&st.arc, &mut b);
+        let old = st.z.clone();
         let r = sys.solve(&b, &mut st.z, 1e-5, 30, |_| Ok::<(), NodeError>(()))?;
+        for c in 0..2 {
+            for (z, o) in st.z.c[c].iter_mut().zip(&old.c[c]) {
+                *z = o + Z_OMEGA * (*z - o);
+            }
+        }
         rep.cg += r.iterations;
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;
