@@ -265,8 +265,14 @@ pub(super) fn mozart_table(side: bool, settings: &Settings) -> Vec<(&'static str
         lv.join(" → ")
     );
     for (name, e, ef, d) in &rows {
+        // The solved normals have no depth of their own.
+        let depth = if d.is_nan() {
+            "     — ".to_string()
+        } else {
+            format!("{d:6.2} px")
+        };
         eprintln!(
-            "  {name:<28} normal error {e:6.2}° (of the fitted heights {ef:6.2}°)  depth RMSE (affine fit) {d:6.2} px"
+            "  {name:<28} normal error {e:6.2}° (of the fitted heights {ef:6.2}°)  depth RMSE (affine fit) {depth}"
         );
     }
     rows
