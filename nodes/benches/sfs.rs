@@ -14,7 +14,8 @@
 //! * `preview`: the `sfs` node's solve (default mode, and `paper` mode) at
 //!   1/4 scale of a 20 MP painting (1368×912) after a change of λ.
 //!
-//! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first,
+//! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first
+//! (`SFS_BENCH_REPORT=lambda`: only the preview's λ re-runs, per level),
 //! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
 //! (or `heights`, `preview`) to run one group and `SFS_OMEGA` to override
 //! the race's over-relaxation.
