@@ -52,6 +52,14 @@ const N_SWEEPS: usize = 1;
 /// takes a fifth fewer outer iterations than the exact step (ω = 1).
 pub const Z_OMEGA: f32 = 1.8;
 
+/// Relative residual of the z step's CG inside the outer iterations. 1e-4
+/// gives the sphere table and the preview's energies of 1e-5 (within
+/// 0.05°; energies equal or lower) a quarter sooner; 1e-3 does not: the
+/// normals then follow a z that lags, change less, and the stopping rule
+/// fires early (the frontal sphere's error rises to 1.3°). The output's
+/// final height solve keeps 1e-5.
+pub const Z_TOL: f64 = 1e-4;
+
 /// Halvings tried by the backtracking.
 const HALVINGS: usize = 5;
 
@@ -468,7 +476,7 @@ pub fn solve_level(
         }
         sys.rhs_into(&st.arc, &mut b);
         let old = st.z.clone();
-        let r = sys.solve(&b, &mut st.z, 1e-5, 30, |_| Ok::<(), NodeError>(()))?;
+        let r = sys.solve(&b, &mut st.z, Z_TOL, 30, |_| Ok::<(), NodeError>(()))?;
         for c in 0..2 {
             for (z, o) in st.z.c[c].iter_mut().zip(&old.c[c]) {
                 *z = o + Z_OMEGA * (*z - o);
