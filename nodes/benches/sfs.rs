@@ -311,6 +311,18 @@ fn bench_heights(c: &mut Criterion) {
                     }
                     (sq / k as f64).sqrt()
                 };
+                // RMS and largest difference over the domain.
+                let diff = |a: &[f32], b: &[f32]| {
+                    let (mut sq, mut mx, mut k) = (0f64, 0f32, 0usize);
+                    for (i, (&a, &b)) in a.iter().zip(b).enumerate() {
+                        if d[i] {
+                            sq += f64::from(a - b).powi(2);
+                            mx = mx.max((a - b).abs());
+                            k += 1;
+                        }
+                    }
+                    ((sq / k.max(1) as f64).sqrt(), mx)
+                };
                 let mut ztight = Split::filled(w, h, 0f32);
                 sys.solve(&b, &mut ztight, 1e-7, 400, |_| Ok::<(), ()>(()))
                     .unwrap();
@@ -322,20 +334,12 @@ fn bench_heights(c: &mut Criterion) {
                         .solve(&b, &mut zt, tol, 400, |_| Ok::<(), ()>(()))
                         .unwrap();
                     let zo = sys.finish(&zt);
-                    let (mut sq, mut mx, mut k) = (0f64, 0f32, 0usize);
-                    for (i, (&a, &b)) in zo.iter().zip(&tight).enumerate() {
-                        if d[i] {
-                            sq += f64::from(a - b).powi(2);
-                            mx = mx.max((a - b).abs());
-                            k += 1;
-                        }
-                    }
+                    let (rms, mx) = diff(&zo, &tight);
                     eprintln!(
-                        "  tol {tol:e}: {} it ({:.2e}), rmse vs exact {:.4e} px, vs tight rms {:.3e} max {mx:.3e} px",
+                        "  tol {tol:e}: {} it ({:.2e}), rmse vs exact {:.4e} px, vs tight rms {rms:.3e} max {mx:.3e} px",
                         rt.iterations,
                         rt.relative_residual,
                         rmse_exact(&zo),
-                        (sq / k.max(1) as f64).sqrt()
                     );
                 }
 
@@ -345,22 +349,18 @@ fn bench_heights(c: &mut Criterion) {
                     .solve(&b, &mut zt, 1e-7, 400, |_| Ok::<(), ()>(()))
                     .unwrap();
                 let tight = sys.finish(&zt);
-                let (mut lo, mut hi, mut sq, mut mx, mut k) =
-                    (f32::MAX, f32::MIN, 0f64, 0f32, 0usize);
-                for (i, (&a, &b)) in out.iter().zip(&tight).enumerate() {
-                    if d[i] {
-                        lo = lo.min(b);
-                        hi = hi.max(b);
-                        sq += f64::from(a - b).powi(2);
-                        mx = mx.max((a - b).abs());
-                        k += 1;
-                    }
-                }
+                let (lo, hi) = tight
+                    .iter()
+                    .zip(d)
+                    .filter(|(_, in_d)| **in_d)
+                    .fold((f32::MAX, f32::MIN), |(lo, hi), (&v, _)| {
+                        (lo.min(v), hi.max(v))
+                    });
+                let (rms, mx) = diff(&out, &tight);
                 eprintln!(
-                    "  vs tight solve ({} it, {:.2e}): rms {:.3e} px, max {mx:.3e} px, range {:.1} px",
+                    "  vs tight solve ({} it, {:.2e}): rms {rms:.3e} px, max {mx:.3e} px, range {:.1} px",
                     rt.iterations,
                     rt.relative_residual,
-                    (sq / k.max(1) as f64).sqrt(),
                     hi - lo
                 );
             }

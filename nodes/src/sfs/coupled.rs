@@ -466,6 +466,8 @@ pub fn solve_level(
 ) -> Result<LevelReport, NodeError> {
     let (w, h) = (field.y.w, field.y.h);
     let mut b = Split::filled(w, h, 0f32);
+    // The z before each z step, for the over-relaxation.
+    let mut old = Split::filled(w, h, 0f32);
     let mut rep = LevelReport::default();
     let per = 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
     for k in 0..max_outer {
@@ -475,7 +477,9 @@ pub fn solve_level(
             ch += n_sweep(field, edges, st, wt);
         }
         sys.rhs_into(&st.arc, &mut b);
-        let old = st.z.clone();
+        for c in 0..2 {
+            old.c[c].copy_from_slice(&st.z.c[c]);
+        }
         let r = sys.solve(&b, &mut st.z, Z_TOL, 30, |_| Ok::<(), NodeError>(()))?;
         for c in 0..2 {
             for (z, o) in st.z.c[c].iter_mut().zip(&old.c[c]) {

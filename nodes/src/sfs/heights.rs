@@ -56,7 +56,13 @@ pub const Q_MAX: f32 = 10.0;
 #[inline(always)]
 pub fn arcs_of_normal(n: [f32; 3]) -> [f32; 4] {
     let nz = n[2].max(0.0);
-    let (rx, ry) = (n[0].hypot(nz), n[1].hypot(nz));
+    arcs_from(n, nz, n[0].hypot(nz), n[1].hypot(nz))
+}
+
+/// The arcs of `n` given `n_z ≥ 0` and the two hypotenuses `rx = |(n_x, n_z)|`,
+/// `ry = |(n_y, n_z)|` (an arc is flat where its hypotenuse is 0).
+#[inline(always)]
+fn arcs_from(n: [f32; 3], nz: f32, rx: f32, ry: f32) -> [f32; 4] {
     let (sx, cx) = if rx > 0.0 {
         (n[0] / rx, nz / rx)
     } else {
@@ -79,21 +85,12 @@ fn arcs_fast(n: [f32; 3]) -> [f32; 4] {
         return [0.0, 1.0, 0.0, 1.0];
     }
     let nz = n[2].max(0.0);
-    let (rx, ry) = (
+    arcs_from(
+        n,
+        nz,
         (n[0] * n[0] + nz * nz).sqrt(),
         (n[1] * n[1] + nz * nz).sqrt(),
-    );
-    let (sx, cx) = if rx > 0.0 {
-        (n[0] / rx, nz / rx)
-    } else {
-        (0.0, 1.0)
-    };
-    let (sy, cy) = if ry > 0.0 {
-        (n[1] / ry, nz / ry)
-    } else {
-        (0.0, 1.0)
-    };
-    [sx, cx, sy, cy]
+    )
 }
 
 /// `tan((a + b)/2)` from the `(sin, cos)` of `a` and `b`, clamped to `±Q_MAX`.

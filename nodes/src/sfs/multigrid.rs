@@ -1373,15 +1373,7 @@ impl Multigrid {
         check: impl FnMut(usize) -> Result<(), E>,
         ns: Option<&NullSpace>,
     ) -> Result<SolveReport, E> {
-        let (w, h) = self.fine.size();
-        let bnorm = dot(b, b).sqrt();
-        if bnorm == 0.0 || w * h == 0 {
-            return Ok(SolveReport::default());
-        }
-        let mut r = Split::filled(w, h, 0f32);
-        self.apply_into(z, &mut r, Some(b));
-        let ap = Split::filled(w, h, 0f32);
-        self.cg(bnorm, r, ap, z, tol, max_iterations, check, ns)
+        self.solve_projected_owned(b.clone(), z, tol, max_iterations, check, ns)
     }
 
     /// [`Multigrid::solve_projected`] consuming `b` (its storage becomes
