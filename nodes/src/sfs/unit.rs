@@ -84,6 +84,9 @@ fn row_update(
     let s2 = light[0] * light[0] + light[1] * light[1] + light[2] * light[2];
     let inv_s = 1.0 / s2.sqrt();
     let lh = light.map(|c| c * inv_s);
+    // The minimiser's direction, unnormalised: `(|L|² + μ) b − (b·L) L` with
+    // the last Newton step folded in (below), so a pixel takes one division
+    // for the Newton steps, none for the projection.
     let pixel = |ix: f32, s: [f32; 3]| -> [f32; 3] {
         let b = [
             ix * light[0] + lambda * s[0],
@@ -95,42 +98,51 @@ fn row_update(
         let c2 = c * c;
         let a2 = (bb - c2).max(0.0);
         let mut mu = (bb.sqrt() - s2).max(a2.sqrt()).max(1e-12);
-        for _ in 0..NEWTON {
-            // φ = a²/μ² + c²/m² − 1 and φ' = −2(a²/μ³ + c²/m³), m = |L|² + μ:
-            // the step −φ/φ' with both multiplied by μ³m³, one division.
+        // φ = a²/μ² + c²/m² − 1 and φ' = −2(a²/μ³ + c²/m³), m = |L|² + μ:
+        // the step is −φ/φ' = num/den with both multiplied by μ³m³.
+        let step = |mu: f32| -> (f32, f32) {
             let m = s2 + mu;
             let (mu2, m2) = (mu * mu, m * m);
             let (mu3, m3) = (mu2 * mu, m2 * m);
             let num = a2 * mu * m3 + c2 * mu3 * m - mu3 * m3;
             let den = 2.0 * (a2 * m3 + c2 * mu3);
-            mu += num / den.max(1e-30);
+            (num, den.max(1e-30))
+        };
+        for _ in 1..NEWTON {
+            let (num, den) = step(mu);
+            mu += num / den;
         }
-        let k = (b[0] * light[0] + b[1] * light[1] + b[2] * light[2]) / (s2 + mu);
-        let v = [
-            b[0] - light[0] * k,
-            b[1] - light[1] * k,
-            b[2] - light[2] * k,
-        ];
-        let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        let r = if n2 > 0.0 { 1.0 / n2.sqrt() } else { 0.0 };
-        [v[0] * r, v[1] * r, v[2] * r]
+        // The last step, μ' = μ + num/den, enters the direction only: times
+        // `den > 0` it is `(den (|L|² + μ) + num) b − den (b·L) L`.
+        let (num, den) = step(mu);
+        let bl = b[0] * light[0] + b[1] * light[1] + b[2] * light[2];
+        let (kb, kl) = (den * (s2 + mu) + num, den * bl);
+        [
+            kb * b[0] - kl * light[0],
+            kb * b[1] - kl * light[1],
+            kb * b[2] - kl * light[2],
+        ]
     };
-    let relax = |n: [f32; 3], old: [f32; 3]| -> [f32; 3] {
-        if omega == 1.0 {
-            return n;
-        }
-        let v = [
-            old[0] + omega * (n[0] - old[0]),
-            old[1] + omega * (n[1] - old[1]),
-            old[2] + omega * (n[2] - old[2]),
-        ];
+    // Normalise the direction `v`, over-relaxed from `old` when ω ≠ 1:
+    // `normalise((1 − ω)|v| old + ω v)`, i.e. `old + ω (v/|v| − old)` up to
+    // the positive factor |v|, so one division (and the zero vector stays 0).
+    let relax = |v: [f32; 3], old: [f32; 3]| -> [f32; 3] {
         let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        if n2 > 1e-12 {
-            let r = 1.0 / n2.sqrt();
-            [v[0] * r, v[1] * r, v[2] * r]
+        let u = if omega == 1.0 {
+            v
         } else {
-            n
-        }
+            let t = (1.0 - omega) * n2.sqrt();
+            let u = [
+                t * old[0] + omega * v[0],
+                t * old[1] + omega * v[1],
+                t * old[2] + omega * v[2],
+            ];
+            let u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+            if u2 > 1e-12 * n2 { u } else { v }
+        };
+        let u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+        let r = if u2 > 0.0 { 1.0 / u2.sqrt() } else { 0.0 };
+        [u[0] * r, u[1] * r, u[2] * r]
     };
     let sum = |k: usize, l: Option<usize>, r: Option<usize>| -> [f32; 3] {
         let mut s = [0f32; 3];
