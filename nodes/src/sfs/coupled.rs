@@ -38,10 +38,6 @@ pub const P_MAX: f32 = 28.636_25;
 /// Weight of the Eq. 16 coupling (dimensionless: a slope error).
 pub const MU: f32 = 0.3;
 
-/// Gauss–Newton steps per pixel visit (a second one changed neither the
-/// outer iterations nor the result, and cost a third of the time).
-const GN_STEPS: usize = 1;
-
 /// N sweeps per outer iteration (per z step): the outer iterations a level
 /// needs hardly depend on it (the N–z coupling sets the pace), so one.
 const N_SWEEPS: usize = 1;
@@ -165,9 +161,10 @@ fn edge_term(t_own: f32, own_c: f32, e: &Edge) -> (f32, f32) {
     (e.on * r, e.on * d)
 }
 
-/// The pixel's part of `E` at `(p, q)`.
+/// The pixel's part of `E` at `(p, q)`, with the normal and the arcs it
+/// computed on the way (the update keeps them if it accepts).
 #[inline(always)]
-fn local_energy(p: f32, q: f32, loc: &Local, wt: &Weights) -> f32 {
+fn local_eval(p: f32, q: f32, loc: &Local, wt: &Weights) -> (f32, [f32; 3], [f32; 4]) {
     let n = normal_of(p, q);
     let l = wt.light;
     let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
@@ -177,7 +174,8 @@ fn local_energy(p: f32, q: f32, loc: &Local, wt: &Weights) -> f32 {
         nl - loc.y
     };
     let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
-    let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
+    let arc = arc_of(p, q);
+    let (u, v) = (arc[1], arc[3]);
     let mut ei = 0.0;
     for e in &loc.ex {
         let (r, _) = edge_term(p, u, e);
@@ -187,75 +185,88 @@ fn local_energy(p: f32, q: f32, loc: &Local, wt: &Weights) -> f32 {
         let (r, _) = edge_term(q, v, e);
         ei += r * r;
     }
-    rd * rd - 2.0 * wt.lambda * ns + wt.mu * ei
+    (rd * rd - 2.0 * wt.lambda * ns + wt.mu * ei, n, arc)
 }
 
-/// Damped Gauss–Newton with backtracking on one pixel; returns the new `(p, q)`.
+/// An accepted update of one pixel: gradient, normal and arcs.
+struct Moved {
+    p: f32,
+    q: f32,
+    n: [f32; 3],
+    arc: [f32; 4],
+}
+
+/// Damped Gauss–Newton with backtracking on one pixel at gradient `(p, q)`,
+/// whose normal `n` and arcs' cosines `(u, v)` are given (they are stored);
+/// `None` if no step lowers its part of `E`. One step per visit: a second
+/// one changed neither the outer iterations nor the result, and cost a third
+/// of the time.
 #[inline(always)]
-fn update_pixel(mut p: f32, mut q: f32, loc: &Local, wt: &Weights) -> (f32, f32) {
+fn update_pixel(
+    p: f32,
+    q: f32,
+    n: [f32; 3],
+    (u, v): (f32, f32),
+    loc: &Local,
+    wt: &Weights,
+) -> Option<Moved> {
     let l = wt.light;
-    for _ in 0..GN_STEPS {
-        let g2 = 1.0 + p * p + q * q;
-        let g = g2.sqrt();
-        let ig = 1.0 / g;
-        let n = [p * ig, q * ig, ig];
-        let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
-        let active = !(loc.shadow && nl <= 0.0);
-        let rd = if active { nl - loc.y } else { 0.0 };
-        let jp = (l[0] - nl * n[0]) * ig;
-        let jq = (l[1] - nl * n[1]) * ig;
-        let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
-        let sp = (loc.sum[0] - ns * n[0]) * ig;
-        let sq = (loc.sum[1] - ns * n[1]) * ig;
-        let ig2 = ig * ig;
-        let lam = wt.lambda;
-        let a = if active { 1.0 } else { 0.0 };
-        let mut gp = a * rd * jp - lam * sp;
-        let mut gq = a * rd * jq - lam * sq;
-        let mut hpp = a * jp * jp + lam * loc.degree * (1.0 - n[0] * n[0]) * ig2;
-        let hpq = a * jp * jq - lam * loc.degree * n[0] * n[1] * ig2;
-        let mut hqq = a * jq * jq + lam * loc.degree * (1.0 - n[1] * n[1]) * ig2;
-        let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
-        let mut ei = 0.0;
-        for e in &loc.ex {
-            let (r, d) = edge_term(p, u, e);
-            gp += wt.mu * r * d;
-            hpp += wt.mu * d * d;
-            ei += r * r;
-        }
-        for e in &loc.ey {
-            let (r, d) = edge_term(q, v, e);
-            gq += wt.mu * r * d;
-            hqq += wt.mu * d * d;
-            ei += r * r;
-        }
-        let f0 = rd * rd - 2.0 * lam * ns + wt.mu * ei;
-        let eps = 1e-9 + 1e-6 * (hpp + hqq);
-        let (hpp, hqq) = (hpp + eps, hqq + eps);
-        let det = hpp * hqq - hpq * hpq;
-        if det.is_nan() || det <= 0.0 {
-            break;
-        }
-        let dp = -(hqq * gp - hpq * gq) / det;
-        let dq = -(-hpq * gp + hpp * gq) / det;
-        let mut t = 1.0;
-        let mut moved = false;
-        for _ in 0..HALVINGS {
-            let np = (p + t * dp).clamp(-P_MAX, P_MAX);
-            let nq = (q + t * dq).clamp(-P_MAX, P_MAX);
-            if local_energy(np, nq, loc, wt) <= f0 {
-                p = np;
-                q = nq;
-                moved = true;
-                break;
-            }
-            t *= 0.5;
-        }
-        if !moved {
-            break;
-        }
+    let ig = n[2];
+    let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
+    let active = !(loc.shadow && nl <= 0.0);
+    let rd = if active { nl - loc.y } else { 0.0 };
+    let jp = (l[0] - nl * n[0]) * ig;
+    let jq = (l[1] - nl * n[1]) * ig;
+    let ns = n[0] * loc.sum[0] + n[1] * loc.sum[1] + n[2] * loc.sum[2];
+    let sp = (loc.sum[0] - ns * n[0]) * ig;
+    let sq = (loc.sum[1] - ns * n[1]) * ig;
+    let ig2 = ig * ig;
+    let lam = wt.lambda;
+    let a = if active { 1.0 } else { 0.0 };
+    let mut gp = a * rd * jp - lam * sp;
+    let mut gq = a * rd * jq - lam * sq;
+    let mut hpp = a * jp * jp + lam * loc.degree * (1.0 - n[0] * n[0]) * ig2;
+    let hpq = a * jp * jq - lam * loc.degree * n[0] * n[1] * ig2;
+    let mut hqq = a * jq * jq + lam * loc.degree * (1.0 - n[1] * n[1]) * ig2;
+    let mut ei = 0.0;
+    for e in &loc.ex {
+        let (r, d) = edge_term(p, u, e);
+        gp += wt.mu * r * d;
+        hpp += wt.mu * d * d;
+        ei += r * r;
     }
-    (p, q)
+    for e in &loc.ey {
+        let (r, d) = edge_term(q, v, e);
+        gq += wt.mu * r * d;
+        hqq += wt.mu * d * d;
+        ei += r * r;
+    }
+    let f0 = rd * rd - 2.0 * lam * ns + wt.mu * ei;
+    let eps = 1e-9 + 1e-6 * (hpp + hqq);
+    let (hpp, hqq) = (hpp + eps, hqq + eps);
+    let det = hpp * hqq - hpq * hpq;
+    if det.is_nan() || det <= 0.0 {
+        return None;
+    }
+    let id = 1.0 / det;
+    let dp = -(hqq * gp - hpq * gq) * id;
+    let dq = -(-hpq * gp + hpp * gq) * id;
+    let mut t = 1.0;
+    for _ in 0..HALVINGS {
+        let np = (p + t * dp).clamp(-P_MAX, P_MAX);
+        let nq = (q + t * dq).clamp(-P_MAX, P_MAX);
+        let (e, n, arc) = local_eval(np, nq, loc, wt);
+        if e <= f0 {
+            return Some(Moved {
+                p: np,
+                q: nq,
+                n,
+                arc,
+            });
+        }
+        t *= 0.5;
+    }
+    None
 }
 
 /// The Eq. 16 edge flags of a level: right and down, split layout.
@@ -374,14 +385,15 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                     };
                     let a = arow[k];
                     let (p0, q0) = (a[0] / a[1], a[2] / a[3]);
-                    let (p, q) = update_pixel(p0, q0, &loc, wt);
-                    if p != p0 || q != q0 {
-                        let nn = normal_of(p, q);
-                        let old = nrow[k];
+                    let old = nrow[k];
+                    if let Some(m) = update_pixel(p0, q0, old, (a[1], a[3]), &loc, wt)
+                        && (m.p != p0 || m.q != q0)
+                    {
+                        let nn = m.n;
                         let d = [nn[0] - old[0], nn[1] - old[1], nn[2] - old[2]];
                         ch += f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
                         nrow[k] = nn;
-                        arow[k] = arc_of(p, q);
+                        arow[k] = m.arc;
                     }
                 }
                 ch
