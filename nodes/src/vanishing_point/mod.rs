@@ -355,6 +355,7 @@ impl Node for VanishingPoint {
                     stats.push(("rms_deg", Stat::Float(e.rms_deg)));
                     stats.push(("support_diag", Stat::Float(e.support)));
                     stats.push(("spread", Stat::Float(e.spread)));
+                    stats.push(("significance_sigma", Stat::Float(e.significance)));
                     let mut scene = Scene::new(size, e.point, e.confidence);
                     scene.notes.push(format!(
                         "vanishing point estimated from {} of {} usable line segments ({} \

@@ -35,7 +35,8 @@
 //! the other edge), and a dozen of them would otherwise pull V off a long
 //! wall edge.
 //!
-//! Confidence, in [0, 1]: `strength × min(1, spread / FULL_SPREAD)`, where
+//! Confidence, in [0, 1]: `strength × min(1, spread / FULL_SPREAD) ×
+//! significant`, where
 //! `strength = 1 − exp(−(score / (STRENGTH_DIAGONALS · diagonal))²)` is
 //! near 1 once the evenly-spread support reaches half the image diagonal,
 //! and `spread = 1 − |Σ Lᵢ uᵢ| / Σ Lᵢ` (uᵢ the unit direction from V to
@@ -45,6 +46,21 @@
 //! from [`FULL_SPREAD`] on it no longer lowers the confidence. Many long
 //! lines from several sides give a high value; a handful of short edges, or
 //! a narrow fan (folds hanging from a knot), a low one.
+//!
+//! `significant` asks whether the support is more than chance. Strength
+//! counts supporting length in diagonals, which grows with the clutter: a
+//! crowd of figures gives hundreds of short drapery edges, and whatever point
+//! the search picks, a few dozen of them point at it within their tolerance.
+//! The null hypothesis keeps every usable segment's midpoint and length and
+//! draws its direction uniformly among the usable ones; the supporting length
+//! then has a mean μ and a variance σ² (each segment an independent
+//! Bernoulli trial, see [`significance`]), and `z = (S − μ) / σ` is how many
+//! standard deviations the observed supporting length S lies above chance.
+//! The search keeps the best of N hypotheses (N = the pairs tried), and the
+//! largest of N standard normal values is about `√(2 ln N)` (4.07 for 4000):
+//! a z below that is what chance gives the winner of the search anyway. So
+//! `significant = 1 − exp(−(z / √(2 ln N))²)`: 0.63 at that level, 0.25
+//! at half of it, and 1 for the many-sigma support of real orthogonals.
 
 use super::lines::LineSegment;
 
@@ -63,13 +79,17 @@ pub const FULL_SPREAD: f64 = 0.5;
 pub struct VpEstimate {
     /// The vanishing point, in the segments' coordinates.
     pub point: [f64; 2],
-    /// `strength × spread` (see the module doc), in [0, 1].
+    /// `strength × spread × significant` (see the module doc), in [0, 1].
     pub confidence: f64,
     /// The score of the point (evenly-spread supporting length) in image
     /// diagonals.
     pub support: f64,
     /// The circular spread of the support around the point, in [0, 1].
     pub spread: f64,
+    /// How far the supporting length exceeds what segments of the same
+    /// positions and lengths but random directions would give, in standard
+    /// deviations of that chance support (see the module doc).
+    pub significance: f64,
     /// Number of segments supporting the point.
     pub inliers: usize,
     /// Number of usable segments (long enough, not horizontal or vertical).
@@ -207,6 +227,40 @@ fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64) -> f64 {
     r * r / SECTORS as f64
 }
 
+/// The significance of the support of `v`: `(S − μ) / σ`, with `S` the
+/// inliers' length and `μ`, `σ²` the mean and variance of the supporting
+/// length when every usable segment keeps its midpoint and length but takes a
+/// uniformly random usable direction (not within `exclude` of horizontal or
+/// vertical): segment i then supports `v` with probability
+/// `pᵢ = 2 asin(tolᵢ) / (π − 4 exclude)` if `v` lies far enough from it and the
+/// direction to `v` is itself usable, else 0 (`tolᵢ = max(tol, 1 / Lᵢ)`, as in
+/// [`supports`]), so `μ = Σ Lᵢ pᵢ` and `σ² = Σ Lᵢ² pᵢ (1 − pᵢ)`.
+fn significance(lines: &[Line], v: [f64; 2], tol: f64, gap: f64, exclude: f64) -> f64 {
+    let ex = exclude.sin();
+    let range = (std::f64::consts::PI - 4.0 * exclude).max(1e-6);
+    let (mut observed, mut mean, mut var) = (0.0, 0.0, 0.0);
+    for l in lines {
+        if supports(l, v, tol, gap) {
+            observed += l.len;
+        }
+        let (dx, dy) = (v[0] - l.mid[0], v[1] - l.mid[1]);
+        let d = dx.hypot(dy);
+        if d < 0.5 * l.len + gap || (dy / d).abs() < ex || (dx / d).abs() < ex {
+            continue;
+        }
+        let p = (2.0 * tol.max(1.0 / l.len).min(1.0).asin() / range).min(1.0);
+        mean += l.len * p;
+        var += l.len * l.len * p * (1.0 - p);
+    }
+    if var > 0.0 {
+        (observed - mean) / var.sqrt()
+    } else if observed > mean {
+        f64::MAX
+    } else {
+        0.0
+    }
+}
+
 /// Squared-length-weighted least-squares intersection of `lines`; `None` when they
 /// are (nearly) parallel.
 fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
@@ -330,11 +384,15 @@ pub fn robust_vanishing_point(
     };
     let support = score(&lines, v, tol, gap) / s.diagonal.max(1e-9);
     let strength = 1.0 - (-(support / STRENGTH_DIAGONALS).powi(2)).exp();
+    let sigmas = significance(&lines, v, tol, gap, s.exclude_deg.to_radians());
+    let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
+    let significant = 1.0 - (-(sigmas.max(0.0) / chance_max).powi(2)).exp();
     Ok(VpEstimate {
         point: v,
-        confidence: (strength * (spread / FULL_SPREAD).min(1.0)).clamp(0.0, 1.0),
+        confidence: (strength * (spread / FULL_SPREAD).min(1.0) * significant).clamp(0.0, 1.0),
         support,
         spread,
+        significance: sigmas.min(1e6),
         inliers: inl.len(),
         usable: lines.len(),
         rms_deg: if inlier_len > 0.0 {
@@ -414,6 +472,42 @@ mod tests {
         let clutter: Vec<_> = segs[24..].to_vec();
         let c = robust_vanishing_point(&clutter, &settings()).unwrap();
         assert!(c.confidence < 0.3, "{c:?}");
+    }
+
+    #[test]
+    fn the_significance_tells_a_pencil_from_random_directions() {
+        // 400 segments of 15–40 px on a grid, with directions from a fixed
+        // generator: the best point of the search gathers some of them by
+        // chance, but no more than chance gives the best of its hypotheses.
+        let mut rng = Rng(0x1234_5678_9abc_def1);
+        let clutter: Vec<_> = (0..400)
+            .map(|k| {
+                let c = [40.0 + 46.0 * (k % 20) as f64, 30.0 + 36.0 * (k / 20) as f64];
+                let a = rng.next_f64() * std::f64::consts::PI;
+                let l = 15.0 + 25.0 * rng.next_f64();
+                let d = [0.5 * l * a.cos(), 0.5 * l * a.sin()];
+                LineSegment {
+                    a: [c[0] - d[0], c[1] - d[1]],
+                    b: [c[0] + d[0], c[1] + d[1]],
+                    width: 2.0,
+                }
+            })
+            .collect();
+        let s = settings();
+        let chance = (2.0 * (s.iterations as f64).ln()).sqrt();
+        let e = robust_vanishing_point(&clutter, &s).unwrap();
+        assert!(e.significance < chance, "{e:?}");
+        // The same clutter with a pencil of 16 rays from all sides: many
+        // standard deviations above chance, and a confident estimate.
+        let v = [480.0, 420.0];
+        let mut segs: Vec<_> = (0..16)
+            .map(|k| ray(v, 22.5 * k as f64 + 10.0, 80.0, 260.0))
+            .collect();
+        segs.extend(clutter);
+        let e = robust_vanishing_point(&segs, &s).unwrap();
+        assert!((e.point[0] - v[0]).hypot(e.point[1] - v[1]) < 1.0, "{e:?}");
+        assert!(e.significance > 3.0 * chance, "{e:?}");
+        assert!(e.confidence > 0.9, "{e:?}");
     }
 
     #[test]

@@ -224,13 +224,14 @@ fn auto_vs_reference(name: &str, file: &str, reference: [f64; 2]) -> (f64, f64, 
     let err = (x - reference[0]).hypot(y - reference[1]);
     eprintln!(
         "{name}: auto ({x:.1}, {y:.1}) reference ({:.1}, {:.1}) error {err:.1} px = {:.2} % of \
-         the diagonal, confidence {:.3} (support {:?}, spread {:?})",
+         the diagonal, confidence {:.3} (support {:?}, spread {:?}, significance {:?})",
         reference[0],
         reference[1],
         100.0 * err / diag,
         s.confidence,
         out.stats.get("support_diag"),
         out.stats.get("spread"),
+        out.stats.get("significance_sigma"),
     );
     (err, err / diag, s.confidence)
 }
@@ -381,11 +382,12 @@ fn portraits_have_low_confidence() {
     ] {
         let (s, out) = auto(painting(file));
         eprintln!(
-            "{name}: auto {:?} confidence {:.3} (support {:?}, spread {:?})",
+            "{name}: auto {:?} confidence {:.3} (support {:?}, spread {:?}, significance {:?})",
             s.vanishing_point,
             s.confidence,
             out.stats.get("support_diag"),
             out.stats.get("spread"),
+            out.stats.get("significance_sigma"),
         );
         assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
         assert!(s.report().contains("low confidence"), "{}", s.report());
@@ -458,12 +460,33 @@ fn perugino_painting_with_the_piazza_marked() {
     );
 }
 
+/// Unrestricted, the estimate on the plain Perugino follows the draperies and
+/// a few near-horizontal sky streaks, which outvote the faint paving lines
+/// (79 px, 8.6 % of the diagonal, off) — but says so: its support is about
+/// two standard deviations above chance, less than chance gives the best of
+/// the search's hypotheses, so its confidence is below [`CONFIDENT`].
+#[test]
+fn perugino_miss_is_flagged() {
+    let (_, frac, conf) = auto_vs_reference(
+        "perugino unrestricted",
+        "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+        PERUGINO_VP,
+    );
+    if frac >= TOLERANCE_DIAGONALS {
+        assert!(
+            conf < CONFIDENT,
+            "missed by {frac:.3} diagonals yet confident"
+        );
+    }
+}
+
 /// The unrestricted estimate on the plain Perugino (for the record: the
 /// draperies and a few near-horizontal sky streaks outvote the faint paving
 /// lines, whose detected pieces are 20–50 px long and point 2–6° off V).
 #[test]
 #[ignore = "known limitation: fully automatic VP on the plain Perugino is 79 px (8.6 % of the \
-            diagonal) off, at (329.8, 200.5), with confidence 0.86; use `lines_in` (see \
+            diagonal) off, at (329.8, 200.5), flagged at confidence 0.21 (support 2.2 standard \
+            deviations above chance); use `lines_in` (see \
             perugino_painting_with_the_piazza_marked); prints, asserts the tolerance"]
 fn perugino_unrestricted() {
     assert_found(
@@ -471,4 +494,40 @@ fn perugino_unrestricted() {
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
         PERUGINO_VP,
     );
+}
+
+/// Debugging aid: writes the detected segments of each painting to
+/// `/tmp/vpseg/<name>.csv` (x0,y0,x1,y1,width).
+#[test]
+#[ignore = "debugging aid, not a check"]
+fn dump_segments() {
+    std::fs::create_dir_all("/tmp/vpseg").unwrap();
+    for (name, file) in [
+        ("pe", "tests/data/paintings/perugino_delivery_of_the_keys.jpg"),
+        ("pl", "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg"),
+        ("ra", "tests/data/paintings/raphael_school_of_athens_1200.jpg"),
+        ("ls", "tests/data/paintings/leonardo_last_supper.jpg"),
+        ("sj", "tests/data/paintings/st_jerome_in_study_interior.jpg"),
+        ("ok", "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg"),
+        ("ta", "../assets/paintings/masolino_tabitha.jpeg"),
+        ("fa", "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg"),
+        ("ml", "tests/data/paintings/leonardo_mona_lisa.jpg"),
+        ("pe2", "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg"),
+        ("er", "tests/data/paintings/leonardo_lady_with_an_ermine.jpg"),
+    ] {
+        let g = painting(file);
+        let (w, h) = g.size();
+        let diag = (w as f64).hypot(h as f64);
+        let s = VpSettings {
+            min_length: 0.015 * diag,
+            inlier_deg: 1.5,
+            exclude_deg: 4.0,
+        };
+        let found = auto_vanishing_point(&g, None, &s).unwrap();
+        let mut csv = format!("# {w} {h} {:?}\n", found.estimate.point);
+        for sg in &found.segments {
+            csv += &format!("{},{},{},{},{}\n", sg.a[0], sg.a[1], sg.b[0], sg.b[1], sg.width);
+        }
+        std::fs::write(format!("/tmp/vpseg/{name}.csv"), csv).unwrap();
+    }
 }
