@@ -10,7 +10,9 @@
 //! how evenly the supporting segments surround the candidate, a preference
 //! for points inside the picture, then length-weighted least squares),
 //! reporting a confidence in [0, 1] (high when long lines from several sides
-//! agree, low for a few short edges or a one-sided fan; below [`CONFIDENT`]
+//! agree, low for a few short edges, a one-sided fan, or a support no larger
+//! than randomly directed segments would give the best point of the search;
+//! below [`CONFIDENT`]
 //! the scene's report asks the user to check V). Manual mode takes a point in
 //! painting pixels.
 //! An optional `labels` input lets the user say which segments' lines count
@@ -49,8 +51,9 @@ pub const MIN_GAP_DIAGONALS: f64 = 0.01;
 /// Automatic estimates with a confidence below this are flagged in the
 /// scene's notes as unreliable. Measured on the paintings of the tests: every
 /// perspective painting whose estimate is right scores 0.58 or more, the
-/// portraits (Mona Lisa, Girl with a Pearl Earring, Lady with an Ermine) 0.36
-/// or less.
+/// portraits (Mona Lisa, Girl with a Pearl Earring, Lady with an Ermine) 0.28
+/// or less, and the two misses (the plain Perugino, Fra Angelico's
+/// Annunciation) 0.22 or less.
 pub const CONFIDENT: f64 = 0.45;
 
 /// Settings of the automatic estimate, lengths in pixels of the input.
@@ -295,7 +298,8 @@ impl Node for VanishingPoint {
          horizon and the vertical line through V: estimated from straight line segments \
          (LSD-style detector, seeded RANSAC scored by the spread of the supporting lines \
          around V, weighted least squares) with a confidence in [0, 1] = strength of the \
-         support × its spread around V (stats `support_diag`, `spread`), or given by hand."
+         support × its spread around V × its significance over chance (stats \
+         `support_diag`, `spread`, `significance_sigma`), or given by hand."
     }
     fn inputs(&self) -> &'static [PortSpec] {
         INPUTS
@@ -368,8 +372,9 @@ impl Node for VanishingPoint {
                     if e.confidence < CONFIDENT {
                         scene.notes.push(format!(
                             "low confidence ({:.2} < {CONFIDENT}): few long lines converge on \
-                             V, or only from one side; check it, or set `mode` to \"manual\" \
-                             or restrict `lines_in` to the architecture",
+                             V, or only from one side, or no more than chance would give; check \
+                             it, or set `mode` to \"manual\" or restrict `lines_in` to the \
+                             architecture",
                             e.confidence
                         ));
                     }

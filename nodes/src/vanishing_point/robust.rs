@@ -59,7 +59,7 @@
 //! The search keeps the best of N hypotheses (N = the pairs tried), and the
 //! largest of N standard normal values is about `√(2 ln N)` (4.07 for 4000):
 //! a z below that is what chance gives the winner of the search anyway. So
-//! `significant = 1 − exp(−(z / √(2 ln N))²)`: 0.63 at that level, 0.25
+//! `significant = 1 − exp(−(z / √(2 ln N))²)`: 0.63 at that level, 0.22
 //! at half of it, and 1 for the many-sigma support of real orthogonals.
 
 use super::lines::LineSegment;

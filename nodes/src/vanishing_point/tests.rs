@@ -503,17 +503,38 @@ fn perugino_unrestricted() {
 fn dump_segments() {
     std::fs::create_dir_all("/tmp/vpseg").unwrap();
     for (name, file) in [
-        ("pe", "tests/data/paintings/perugino_delivery_of_the_keys.jpg"),
-        ("pl", "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg"),
-        ("ra", "tests/data/paintings/raphael_school_of_athens_1200.jpg"),
+        (
+            "pe",
+            "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+        ),
+        (
+            "pl",
+            "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
+        ),
+        (
+            "ra",
+            "tests/data/paintings/raphael_school_of_athens_1200.jpg",
+        ),
         ("ls", "tests/data/paintings/leonardo_last_supper.jpg"),
         ("sj", "tests/data/paintings/st_jerome_in_study_interior.jpg"),
-        ("ok", "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg"),
+        (
+            "ok",
+            "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg",
+        ),
         ("ta", "../assets/paintings/masolino_tabitha.jpeg"),
-        ("fa", "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg"),
+        (
+            "fa",
+            "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
+        ),
         ("ml", "tests/data/paintings/leonardo_mona_lisa.jpg"),
-        ("pe2", "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg"),
-        ("er", "tests/data/paintings/leonardo_lady_with_an_ermine.jpg"),
+        (
+            "pe2",
+            "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg",
+        ),
+        (
+            "er",
+            "tests/data/paintings/leonardo_lady_with_an_ermine.jpg",
+        ),
     ] {
         let g = painting(file);
         let (w, h) = g.size();
@@ -526,7 +547,10 @@ fn dump_segments() {
         let found = auto_vanishing_point(&g, None, &s).unwrap();
         let mut csv = format!("# {w} {h} {:?}\n", found.estimate.point);
         for sg in &found.segments {
-            csv += &format!("{},{},{},{},{}\n", sg.a[0], sg.a[1], sg.b[0], sg.b[1], sg.width);
+            csv += &format!(
+                "{},{},{},{},{}\n",
+                sg.a[0], sg.a[1], sg.b[0], sg.b[1], sg.width
+            );
         }
         std::fs::write(format!("/tmp/vpseg/{name}.csv"), csv).unwrap();
     }
