@@ -128,8 +128,8 @@ fn row_update(
     // the positive factor |v|, so one division (and the zero vector stays 0).
     let relax = |v: [f32; 3], old: [f32; 3]| -> [f32; 3] {
         let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        let u = if omega == 1.0 {
-            v
+        let (u, u2) = if omega == 1.0 {
+            (v, n2)
         } else {
             let t = (1.0 - omega) * n2.sqrt();
             let u = [
@@ -138,9 +138,8 @@ fn row_update(
                 t * old[2] + omega * v[2],
             ];
             let u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
-            if u2 > 1e-12 * n2 { u } else { v }
+            if u2 > 1e-12 * n2 { (u, u2) } else { (v, n2) }
         };
-        let u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
         let r = if u2 > 0.0 { 1.0 / u2.sqrt() } else { 0.0 };
         [u[0] * r, u[1] * r, u[2] * r]
     };

@@ -236,6 +236,18 @@ fn auto_vs_reference(name: &str, file: &str, reference: [f64; 2]) -> (f64, f64, 
     (err, err / diag, s.confidence)
 }
 
+/// A miss (beyond the tolerance) of the automatic estimate must be flagged:
+/// its confidence below [`CONFIDENT`].
+fn assert_flagged_if_missed(name: &str, file: &str, reference: [f64; 2]) {
+    let (_, frac, conf) = auto_vs_reference(name, file, reference);
+    if frac >= TOLERANCE_DIAGONALS {
+        assert!(
+            conf < CONFIDENT,
+            "{name}: missed by {frac:.3} diagonals yet confident"
+        );
+    }
+}
+
 /// Asserts the estimate is within [`TOLERANCE_DIAGONALS`] and confident.
 fn assert_found(name: &str, file: &str, reference: [f64; 2]) {
     let (err, frac, conf) = auto_vs_reference(name, file, reference);
@@ -400,17 +412,11 @@ fn portraits_have_low_confidence() {
 /// so: its confidence is far below [`CONFIDENT`].
 #[test]
 fn fra_angelico_miss_is_flagged() {
-    let (_, frac, conf) = auto_vs_reference(
+    assert_flagged_if_missed(
         "fra angelico",
         "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
         FRA_ANGELICO_VP,
     );
-    if frac >= TOLERANCE_DIAGONALS {
-        assert!(
-            conf < CONFIDENT,
-            "missed by {frac:.3} diagonals yet confident"
-        );
-    }
 }
 
 #[test]
@@ -467,17 +473,11 @@ fn perugino_painting_with_the_piazza_marked() {
 /// the search's hypotheses, so its confidence is below [`CONFIDENT`].
 #[test]
 fn perugino_miss_is_flagged() {
-    let (_, frac, conf) = auto_vs_reference(
+    assert_flagged_if_missed(
         "perugino unrestricted",
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
         PERUGINO_VP,
     );
-    if frac >= TOLERANCE_DIAGONALS {
-        assert!(
-            conf < CONFIDENT,
-            "missed by {frac:.3} diagonals yet confident"
-        );
-    }
 }
 
 /// The unrestricted estimate on the plain Perugino (for the record: the
@@ -539,10 +539,20 @@ fn dump_segments() {
         let g = painting(file);
         let (w, h) = g.size();
         let diag = (w as f64).hypot(h as f64);
+        // The node's defaults.
+        let default = |name: &str| match VanishingPoint
+            .params()
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.kind.default_value())
+        {
+            Some(ParamValue::Float(v)) => v,
+            other => panic!("{name}: {other:?}"),
+        };
         let s = VpSettings {
-            min_length: 0.015 * diag,
-            inlier_deg: 1.5,
-            exclude_deg: 4.0,
+            min_length: default("min_length_frac") * diag,
+            inlier_deg: default("inlier_deg"),
+            exclude_deg: default("exclude_deg"),
         };
         let found = auto_vanishing_point(&g, None, &s).unwrap();
         let mut csv = format!("# {w} {h} {:?}\n", found.estimate.point);
