@@ -15,7 +15,9 @@
 //!   1/4 scale of a 20 MP painting (1368×912) after a change of λ.
 //!
 //! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first
-//! (`SFS_BENCH_REPORT=lambda`: only the preview's λ re-runs, per level),
+//! (`SFS_BENCH_REPORT=lambda`: only the preview's λ re-runs, per level;
+//! `SFS_BENCH_REPORT=truth`: the preview's error to the scene's true normals,
+//! with `SFS_BENCH_TOL`, `SFS_BENCH_MAX`, `SFS_BENCH_LEVELS` for the solver),
 //! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
 //! (or `heights`, `preview`) to run one group and `SFS_OMEGA` to override
 //! the race's over-relaxation.
@@ -28,6 +30,7 @@ use rilievo_nodes::sfs::heights::{HeightsOptions, heights_from_normals};
 use rilievo_nodes::sfs::unit::{self, UnitState};
 use rilievo_nodes::sfs::{Job, Mode, Settings, Shape, sfs};
 use rilievo_nodes::testing::peer_scene_labels as peer_labels;
+use rilievo_nodes::value::Labels;
 use rilievo_nodes::{CancelToken, EvalCtx, Limits, Raster};
 
 const SIZES: &[(&str, usize, usize)] = &[("1MP", 1024, 1024), ("20MP", 5472, 3648)];
@@ -54,9 +57,7 @@ const LAMBDA: f32 = 0.5;
 /// `f32` in the same order of operations.
 pub fn peer_shade(w: usize, h: usize) -> Vec<f32> {
     let hf = h as f32;
-    let xs: Vec<f32> = (0..w).map(|x| (x as f32 + 0.5) / hf).collect();
     let ys: Vec<f32> = (0..h).map(|y| (y as f32 + 0.5) / hf).collect();
-    let xc = (0.5 * w as f64 / h as f64) as f32;
     let l = light();
     let amb = 0.06f32;
     let yh = 0.42f32;
@@ -69,17 +70,30 @@ pub fn peer_shade(w: usize, h: usize) -> Vec<f32> {
             shade[y * w + x] = if yv < yh { 1.0 } else { s_floor };
         }
     }
-    let paint = |shade: &mut Vec<f32>, x: usize, y: usize, n: [f32; 3]| {
-        let ndl = (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
-        shade[y * w + x] = amb + (1.0 - amb) * ndl;
-    };
+    for (i, n) in peer_normals(w, h).into_iter().enumerate() {
+        if let Some(n) = n {
+            let ndl = (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
+            shade[i] = amb + (1.0 - amb) * ndl;
+        }
+    }
+    shade
+}
+
+/// The true normals of the peer scene's objects (image frame, y down; `None`
+/// off them): a vertical cylinder, then three spheres painted over it.
+fn peer_normals(w: usize, h: usize) -> Vec<Option<[f32; 3]>> {
+    let hf = h as f32;
+    let xs: Vec<f32> = (0..w).map(|x| (x as f32 + 0.5) / hf).collect();
+    let ys: Vec<f32> = (0..h).map(|y| (y as f32 + 0.5) / hf).collect();
+    let xc = (0.5 * w as f64 / h as f64) as f32;
+    let mut out = vec![None; w * h];
     let (xcyl, rcyl) = (xc + 0.42f32, 0.11f32);
     for (y, &yv) in ys.iter().enumerate() {
         for (x, &xv) in xs.iter().enumerate() {
             let nx = ((xv - xcyl) / rcyl).clamp(-1.0, 1.0);
             if (xv - xcyl).abs() < rcyl && yv > 0.22 && yv < 0.80 {
                 let nz = (1.0 - nx * nx).max(0.0).sqrt();
-                paint(&mut shade, x, y, [nx, 0.0, nz]);
+                out[y * w + x] = Some([nx, 0.0, nz]);
             }
         }
     }
@@ -94,12 +108,20 @@ pub fn peer_shade(w: usize, h: usize) -> Vec<f32> {
                 let dy = (yv - sy) / r;
                 let rr = dx * dx + dy * dy;
                 if rr < 1.0 {
-                    paint(&mut shade, x, y, [dx, dy, (1.0 - rr).max(0.0).sqrt()]);
+                    out[y * w + x] = Some([dx, dy, (1.0 - rr).max(0.0).sqrt()]);
                 }
             }
         }
     }
-    shade
+    out
+}
+
+/// An environment variable's value, or `default` when unset or unparsable.
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 /// The over-relaxation of the race (`SFS_OMEGA`, default [`OMEGA`]).
@@ -400,6 +422,10 @@ fn bench_preview(c: &mut Criterion) {
             marks: vec![],
         })
         .collect();
+    if std::env::var("SFS_BENCH_REPORT").is_ok_and(|v| v == "truth") {
+        report_truth(&y, &labels, light, &zr, &jobs);
+        return;
+    }
     // `SFS_BENCH_REPORT=lambda` prints only the λ re-runs.
     if report() && std::env::var("SFS_BENCH_REPORT").is_ok_and(|v| v != "lambda") {
         // Budgets: time and mean angle to the converged normals over the objects.
@@ -474,6 +500,52 @@ fn bench_preview(c: &mut Criterion) {
         });
     }
     g.finish();
+}
+
+/// `SFS_BENCH_REPORT=truth`: the preview's λ re-runs with the settings of
+/// `SFS_BENCH_TOL`, `SFS_BENCH_MAX` and `SFS_BENCH_LEVELS` (default: the
+/// node's), each object's mean angle to its true normals, and per level the
+/// crop and the outer iterations.
+fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f32>, jobs: &[Job]) {
+    let (w, h) = y.size();
+    // The node's light and normals are in the paper frame (y up).
+    let truth: Vec<Option<[f32; 3]>> = peer_normals(w, h)
+        .into_iter()
+        .map(|n| n.map(|n| [n[0], -n[1], n[2]]))
+        .collect();
+    let d = Settings::default();
+    for lambda in [2.25, 4.0] {
+        let s = Settings {
+            lambda,
+            tolerance_deg: env_or("SFS_BENCH_TOL", d.tolerance_deg),
+            max_iterations: env_or("SFS_BENCH_MAX", d.max_iterations),
+            max_levels: env_or("SFS_BENCH_LEVELS", d.max_levels),
+            ..d.clone()
+        };
+        let t0 = std::time::Instant::now();
+        let (_, n, rep) = sfs(y, labels, light, zr, jobs, &s, &|_| Ok(())).unwrap();
+        let dt = t0.elapsed().as_secs_f64();
+        let errs: Vec<String> = jobs
+            .iter()
+            .map(|j| {
+                let (mut sum, mut k) = (0f64, 0usize);
+                for (i, (a, b)) in n.data().iter().zip(&truth).enumerate() {
+                    if let (true, Some(b)) = (labels.raster.data()[i] == j.label, b) {
+                        let c = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]);
+                        sum += c.clamp(-1.0, 1.0).acos().to_degrees();
+                        k += 1;
+                    }
+                }
+                format!("{}: {:.2}°", j.label, sum / k.max(1) as f64)
+            })
+            .collect();
+        let e: f64 = rep.segments.iter().map(|(_, r)| r.energy).sum();
+        eprintln!("truth λ {lambda}: {dt:.3} s, E {e:.2}, mean angle to the true normals {errs:?}");
+        for (l, r) in &rep.segments {
+            let lv: Vec<_> = r.levels.iter().map(|l| (l.size, l.iterations)).collect();
+            eprintln!("  segment {l}: E {:.3} {lv:?}", r.energy);
+        }
+    }
 }
 
 criterion_group!(benches, bench_race, bench_heights, bench_preview);
