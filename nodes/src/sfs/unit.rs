@@ -178,13 +178,27 @@ fn row_update(
         let (xd, yd, zd) = (&down[0][lo..hi], &down[1][lo..hi], &down[2][lo..hi]);
         let iv = &ival[lo..hi];
         let (ox, oy, oz) = (&mut ox[lo..hi], &mut oy[lo..hi], &mut oz[lo..hi]);
+        // Two passes over the row: the minimisers' directions, then the
+        // relaxation. Each loop is a shorter chain of roots and divisions, so
+        // more vectors are in flight: 200 sweeps at 1 MP ≈ 8 % faster than
+        // one loop (alternated runs; 20 MP unchanged at the memory's pace).
+        // Same arithmetic per pixel, so the same bits.
+        let mut vx = vec![0f32; len];
+        let mut vy = vec![0f32; len];
+        let mut vz = vec![0f32; len];
         for k in 0..len {
             let s = [
                 xl[k] + xr[k] + xu[k] + xd[k],
                 yl[k] + yr[k] + yu[k] + yd[k],
                 zl[k] + zr[k] + zu[k] + zd[k],
             ];
-            let n = relax(pixel(iv[k], s), [ox[k], oy[k], oz[k]]);
+            let v = pixel(iv[k], s);
+            vx[k] = v[0];
+            vy[k] = v[1];
+            vz[k] = v[2];
+        }
+        for k in 0..len {
+            let n = relax([vx[k], vy[k], vz[k]], [ox[k], oy[k], oz[k]]);
             ox[k] = n[0];
             oy[k] = n[1];
             oz[k] = n[2];
