@@ -520,7 +520,7 @@ fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f
             tolerance_deg: env_or("SFS_BENCH_TOL", d.tolerance_deg),
             max_iterations: env_or("SFS_BENCH_MAX", d.max_iterations),
             max_levels: env_or("SFS_BENCH_LEVELS", d.max_levels),
-            ..d.clone()
+            ..d
         };
         let t0 = std::time::Instant::now();
         let (_, n, rep) = sfs(y, labels, light, zr, jobs, &s, &|_| Ok(())).unwrap();
