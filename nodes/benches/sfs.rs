@@ -126,10 +126,7 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
 
 /// The over-relaxation of the race (`SFS_OMEGA`, default [`OMEGA`]).
 fn omega() -> f32 {
-    std::env::var("SFS_OMEGA")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(OMEGA)
+    env_or("SFS_OMEGA", OMEGA)
 }
 
 /// The race's over-relaxation, chosen from the `SFS_BENCH_REPORT` table.
