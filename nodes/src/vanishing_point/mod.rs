@@ -67,6 +67,17 @@ pub struct VpSettings {
     pub exclude_deg: f64,
 }
 
+impl VpSettings {
+    /// The node's parameters for an image of diagonal `diag` pixels.
+    pub fn from_params(params: &Params, diag: f64) -> Result<Self, NodeError> {
+        Ok(Self {
+            min_length: params.float("min_length_frac")? * diag,
+            inlier_deg: params.float("inlier_deg")?,
+            exclude_deg: params.float("exclude_deg")?,
+        })
+    }
+}
+
 /// The automatic estimate and the segments it was computed from.
 #[derive(Clone, Debug)]
 pub struct AutoVp {
@@ -345,11 +356,7 @@ impl Node for VanishingPoint {
             scene
         } else {
             ctx.progress(0.0)?;
-            let s = VpSettings {
-                min_length: params.float("min_length_frac")? * diag,
-                inlier_deg: params.float("inlier_deg")?,
-                exclude_deg: params.float("exclude_deg")?,
-            };
+            let s = VpSettings::from_params(params, diag)?;
             match auto_vanishing_point(gray, labels.map(|l| (l.as_ref(), &filter)), &s) {
                 Ok(found) => {
                     let e = &found.estimate;

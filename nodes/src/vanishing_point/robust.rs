@@ -228,21 +228,25 @@ fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64) -> f64 {
 }
 
 /// The significance of the support of `v`: `(S − μ) / σ`, with `S` the
-/// inliers' length and `μ`, `σ²` the mean and variance of the supporting
+/// inliers' length (`observed`) and `μ`, `σ²` the mean and variance of the supporting
 /// length when every usable segment keeps its midpoint and length but takes a
 /// uniformly random usable direction (not within `exclude` of horizontal or
 /// vertical): segment i then supports `v` with probability
 /// `pᵢ = 2 asin(tolᵢ) / (π − 4 exclude)` if `v` lies far enough from it and the
 /// direction to `v` is itself usable, else 0 (`tolᵢ = max(tol, 1 / Lᵢ)`, as in
 /// [`supports`]), so `μ = Σ Lᵢ pᵢ` and `σ² = Σ Lᵢ² pᵢ (1 − pᵢ)`.
-fn significance(lines: &[Line], v: [f64; 2], tol: f64, gap: f64, exclude: f64) -> f64 {
+fn significance(
+    lines: &[Line],
+    v: [f64; 2],
+    observed: f64,
+    tol: f64,
+    gap: f64,
+    exclude: f64,
+) -> f64 {
     let ex = exclude.sin();
     let range = (std::f64::consts::PI - 4.0 * exclude).max(1e-6);
-    let (mut observed, mut mean, mut var) = (0.0, 0.0, 0.0);
+    let (mut mean, mut var) = (0.0, 0.0);
     for l in lines {
-        if supports(l, v, tol, gap) {
-            observed += l.len;
-        }
         let (dx, dy) = (v[0] - l.mid[0], v[1] - l.mid[1]);
         let d = dx.hypot(dy);
         if d < 0.5 * l.len + gap || (dy / d).abs() < ex || (dx / d).abs() < ex {
@@ -384,7 +388,7 @@ pub fn robust_vanishing_point(
     };
     let support = score(&lines, v, tol, gap) / s.diagonal.max(1e-9);
     let strength = 1.0 - (-(support / STRENGTH_DIAGONALS).powi(2)).exp();
-    let sigmas = significance(&lines, v, tol, gap, s.exclude_deg.to_radians());
+    let sigmas = significance(&lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
     let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
     let significant = 1.0 - (-(sigmas.max(0.0) / chance_max).powi(2)).exp();
     Ok(VpEstimate {

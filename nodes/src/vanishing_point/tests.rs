@@ -540,20 +540,10 @@ fn dump_segments() {
         let (w, h) = g.size();
         let diag = (w as f64).hypot(h as f64);
         // The node's defaults.
-        let default = |name: &str| match VanishingPoint
-            .params()
-            .iter()
-            .find(|p| p.name == name)
-            .map(|p| p.kind.default_value())
-        {
-            Some(ParamValue::Float(v)) => v,
-            other => panic!("{name}: {other:?}"),
-        };
-        let s = VpSettings {
-            min_length: default("min_length_frac") * diag,
-            inlier_deg: default("inlier_deg"),
-            exclude_deg: default("exclude_deg"),
-        };
+        let specs = VanishingPoint.params();
+        let values: Vec<ParamValue> = specs.iter().map(|p| p.kind.default_value()).collect();
+        let files = BTreeMap::new();
+        let s = VpSettings::from_params(&Params::new(specs, &values, &files), diag).unwrap();
         let found = auto_vanishing_point(&g, None, &s).unwrap();
         let mut csv = format!("# {w} {h} {:?}\n", found.estimate.point);
         for sg in &found.segments {
