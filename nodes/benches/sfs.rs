@@ -17,7 +17,10 @@
 //! Set `SFS_BENCH_REPORT=1` to print energies and sweep counts first
 //! (`SFS_BENCH_REPORT=lambda`: only the preview's λ re-runs, per level;
 //! `SFS_BENCH_REPORT=truth`: the preview's error to the scene's true normals,
-//! with `SFS_BENCH_TOL`, `SFS_BENCH_MAX`, `SFS_BENCH_LEVELS` for the solver),
+//! with `SFS_BENCH_TOL`, `SFS_BENCH_MAX`, `SFS_BENCH_LEVELS` for the solver
+//! and `SFS_BENCH_INIT=paper` to start from the paper mode's answer;
+//! `SFS_BENCH_REPORT=scalegap`: the converged preview against the same scene
+//! solved at twice its resolution, and a looser stop against both),
 //! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
 //! (or `heights`, `preview`) to run one group and `SFS_OMEGA` to override
 //! the race's over-relaxation.
@@ -423,6 +426,10 @@ fn bench_preview(c: &mut Criterion) {
         report_truth(&y, &labels, light, &zr, &jobs);
         return;
     }
+    if std::env::var("SFS_BENCH_REPORT").is_ok_and(|v| v == "scalegap") {
+        report_scale_gap(&y, &labels, light, &zr, &jobs);
+        return;
+    }
     // `SFS_BENCH_REPORT=lambda` prints only the λ re-runs.
     if report() && std::env::var("SFS_BENCH_REPORT").is_ok_and(|v| v != "lambda") {
         // Budgets: time and mean angle to the converged normals over the objects.
@@ -501,7 +508,7 @@ fn bench_preview(c: &mut Criterion) {
 
 /// `SFS_BENCH_REPORT=truth`: the preview's λ re-runs with the settings of
 /// `SFS_BENCH_TOL`, `SFS_BENCH_MAX` and `SFS_BENCH_LEVELS` (default: the
-/// node's), each object's mean angle to its true normals, and per level the
+/// node's; `SFS_BENCH_INIT=paper` starts from the paper mode's heights), each object's mean angle to its true normals, and per level the
 /// crop and the outer iterations.
 fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f32>, jobs: &[Job]) {
     let (w, h) = y.size();
@@ -511,7 +518,22 @@ fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f
         .map(|n| n.map(|n| [n[0], -n[1], n[2]]))
         .collect();
     let d = Settings::default();
+    let from_paper = std::env::var("SFS_BENCH_INIT").is_ok_and(|v| v == "paper");
     for lambda in [2.25, 4.0] {
+        let zp;
+        let zr = if from_paper {
+            let t0 = std::time::Instant::now();
+            let p = Settings {
+                lambda,
+                mode: Mode::Paper,
+                ..d
+            };
+            zp = sfs(y, labels, light, zr, jobs, &p, &|_| Ok(())).unwrap().0;
+            eprintln!("paper init {:.3} s", t0.elapsed().as_secs_f64());
+            &zp
+        } else {
+            zr
+        };
         let s = Settings {
             lambda,
             tolerance_deg: env_or("SFS_BENCH_TOL", d.tolerance_deg),
@@ -542,6 +564,99 @@ fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f
             let lv: Vec<_> = r.levels.iter().map(|l| (l.size, l.iterations)).collect();
             eprintln!("  segment {l}: E {:.3} {lv:?}", r.energy);
         }
+    }
+}
+
+/// `SFS_BENCH_REPORT=scalegap`: how far the preview's converged normals lie
+/// from those of the same scene solved at twice the preview's resolution
+/// (averaged back onto the preview's pixels), against how far a looser stop
+/// (`SFS_BENCH_TOL`, default 1e-2°) lies from the converged preview.
+fn report_scale_gap(
+    y: &Raster<f32>,
+    labels: &Labels,
+    light: [f32; 3],
+    zr: &Raster<f32>,
+    jobs: &[Job],
+) {
+    let (w, h) = y.size();
+    let d = Settings::default();
+    let solve = |y: &Raster<f32>, labels: &Labels, zr: &Raster<f32>, s: &Settings| {
+        let t0 = std::time::Instant::now();
+        let (_, n, _) = sfs(y, labels, light, zr, jobs, s, &|_| Ok(())).unwrap();
+        (n, t0.elapsed().as_secs_f64())
+    };
+    let (w2, h2) = (2 * w, 2 * h);
+    let y2 = Raster::from_vec(w2, h2, peer_shade(w2, h2)).unwrap();
+    let labels2 = peer_labels(w2, h2);
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(0.5, Limits::default(), &cancel, &|_| {});
+    let zr2 =
+        rilievo_nodes::inflate::z_rough(&labels2, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
+            .unwrap();
+    let loose = env_or("SFS_BENCH_TOL", 1e-2);
+    for lambda in [2.25, 4.0] {
+        let s = Settings { lambda, ..d };
+        let (n_conv, t_conv) = solve(y, labels, zr, &s);
+        let (n_loose, t_loose) = solve(
+            y,
+            labels,
+            zr,
+            &Settings {
+                tolerance_deg: loose,
+                ..s
+            },
+        );
+        let (n_half, t_half) = solve(&y2, &labels2, &zr2, &s);
+        // The half-scale normals averaged over each preview pixel's 2×2 block,
+        // where all four lie in the preview pixel's segment.
+        let down: Vec<Option<[f32; 3]>> = (0..w * h)
+            .map(|i| {
+                let (x, yy) = (i % w, i / w);
+                let lab = labels.raster.data()[i];
+                let mut a = [0f32; 3];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let j = (2 * yy + dy) * w2 + 2 * x + dx;
+                    if labels2.raster.data()[j] != lab {
+                        return None;
+                    }
+                    let v = n_half.data()[j];
+                    (0..3).for_each(|c| a[c] += v[c]);
+                }
+                let l = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+                Some(a.map(|c| c / l))
+            })
+            .collect();
+        let angle = |a: [f32; 3], b: [f32; 3]| {
+            f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        };
+        for j in jobs {
+            let (mut res, mut stop, mut both, mut k) = (0f64, 0f64, 0f64, 0usize);
+            for (i, d) in down.iter().enumerate() {
+                if let (true, Some(d)) = (labels.raster.data()[i] == j.label, d) {
+                    let (c, l) = (n_conv.data()[i], n_loose.data()[i]);
+                    res += angle(c, *d);
+                    stop += angle(l, c);
+                    both += angle(l, *d);
+                    k += 1;
+                }
+            }
+            let k = k.max(1) as f64;
+            eprintln!(
+                "scale gap λ {lambda} segment {}: converged ¼ vs ½ {:.2}°, stop {loose}° vs \
+                 converged ¼ {:.2}°, stop vs ½ {:.2}°",
+                j.label,
+                res / k,
+                stop / k,
+                both / k
+            );
+        }
+        eprintln!(
+            "  times: converged ¼ {t_conv:.2} s, stop {loose}° {t_loose:.2} s, converged ½ \
+             {t_half:.2} s"
+        );
     }
 }
 
