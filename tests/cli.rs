@@ -204,6 +204,34 @@ fn truncated_png_is_a_clear_error_and_writes_nothing() {
     assert_no_files(&out);
 }
 
+/// A JPEG cut short decodes without complaint in lenient decoders (the
+/// missing blocks come back gray); here it is refused and nothing is written.
+#[test]
+fn truncated_jpeg_is_a_clear_error_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(repo().join("assets/paintings/masolino_tabitha.jpeg")).unwrap();
+    std::fs::write(tmp.path().join("cut.jpg"), &bytes[..bytes.len() / 3]).unwrap();
+    let out = tmp.path().join("out");
+    fails(
+        tmp.path(),
+        &[
+            "run",
+            &default_graph(),
+            "--input",
+            "painting=cut.jpg",
+            "--out",
+            "out",
+        ],
+        1,
+        &[
+            "node `painting` (load_image)",
+            "cut.jpg",
+            "cannot be decoded",
+        ],
+    );
+    assert_no_files(&out);
+}
+
 #[test]
 fn image_over_the_pixel_limit_is_refused() {
     let tmp = tempfile::tempdir().unwrap();

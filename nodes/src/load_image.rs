@@ -4,13 +4,19 @@
 //! Decoding is guarded: the header is read first and an image over the
 //! pixel limit is refused before any pixel buffer is allocated; the decoder
 //! also gets an allocation limit, and corrupt data is an error, never a
-//! panic. Gray images are expanded to RGB, alpha is dropped, and at a preview
+//! panic. JPEG is decoded in strict mode ([`decode_jpeg_strict`]): a file
+//! cut short or damaged in its compressed data is refused, where a lenient
+//! decoder would fill the missing blocks with gray and a relief would be
+//! milled from them. Gray images are expanded to RGB, alpha is dropped, and at a preview
 //! scale below 1 the image is box-filtered down.
 
 use std::io::Cursor;
 use std::sync::Arc;
 
-use image::{DynamicImage, ImageReader};
+use image::{DynamicImage, ImageFormat, ImageReader};
+use zune_core::bytestream::ZCursor;
+use zune_core::colorspace::ColorSpace;
+use zune_core::options::DecoderOptions;
 
 use crate::node::{
     EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
@@ -32,7 +38,8 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
             .map_err(|e| err(format!("cannot read the image header ({e})")))
     };
     let probe = reader()?;
-    if probe.format().is_none() {
+    let probe_format = probe.format();
+    if probe_format.is_none() {
         return Err(err(
             "is not a PNG, JPEG or TIFF image (unrecognised header)".to_string(),
         ));
@@ -51,6 +58,10 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
     if pixels == 0 {
         return Err(err("has no pixels".to_string()));
     }
+    if probe_format == Some(ImageFormat::Jpeg) {
+        return decode_jpeg_strict(&file.bytes, (w, h))
+            .map_err(|e| err(format!("cannot be decoded: {e}")));
+    }
     let mut reader = reader()?;
     let mut l = image::Limits::default();
     l.max_image_width = Some(w);
@@ -61,6 +72,47 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
         .decode()
         .map_err(|e| err(format!("cannot be decoded: {e}")))?;
     Ok(to_rgb(img))
+}
+
+/// Decodes a JPEG of `size` (from its header) with zune-jpeg, the decoder
+/// the `image` crate uses, in its strict mode: premature end of data, an
+/// invalid Huffman code or a marker inside the compressed data are errors.
+/// The colour conversion is the `image` crate's (gray stays gray and is
+/// expanded here, everything else is converted to RGB by the decoder), so a
+/// sound file gives the same pixels either way (tested).
+pub fn decode_jpeg_strict(bytes: &[u8], size: (u32, u32)) -> Result<RgbImage, String> {
+    let (w, h) = (size.0 as usize, size.1 as usize);
+    let options = DecoderOptions::default()
+        .set_strict_mode(true)
+        .set_max_width(w)
+        .set_max_height(h);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    decoder.decode_headers().map_err(|e| e.to_string())?;
+    let gray = matches!(
+        decoder.input_colorspace(),
+        Some(ColorSpace::Luma | ColorSpace::LumaA)
+    );
+    let out = if gray {
+        ColorSpace::Luma
+    } else {
+        ColorSpace::RGB
+    };
+    decoder.set_options(decoder.options().jpeg_set_out_colorspace(out));
+    let raw = decoder.decode().map_err(|e| e.to_string())?;
+    if decoder.dimensions() != Some((w, h)) || raw.len() != w * h * out.num_components() {
+        return Err(format!(
+            "the decoder gave {} bytes for a {w}x{h} image",
+            raw.len()
+        ));
+    }
+    let px: Vec<[u8; 3]> = if gray {
+        raw.iter().map(|&v| [v, v, v]).collect()
+    } else {
+        raw.as_chunks::<3>().0.to_vec()
+    };
+    Ok(RgbImage::Srgb8(
+        Raster::from_vec(w, h, px).expect("w*h pixels, checked"),
+    ))
 }
 
 fn to_rgb(img: DynamicImage) -> RgbImage {
@@ -226,6 +278,82 @@ mod tests {
         bytes.truncate(bytes.len() / 2);
         let e = decode_image(&file(bytes), &Limits::default()).unwrap_err();
         assert!(e.to_string().contains("cannot be decoded"), "{e}");
+    }
+
+    fn jpeg(img: DynamicImage) -> Vec<u8> {
+        let mut out = Cursor::new(Vec::new());
+        img.write_to(&mut out, ImageFormat::Jpeg).unwrap();
+        out.into_inner()
+    }
+
+    /// A photograph-like JPEG: smooth colour gradients with some texture.
+    fn photo_jpeg() -> Vec<u8> {
+        jpeg(DynamicImage::ImageRgb8(image::RgbImage::from_fn(
+            160,
+            120,
+            |x, y| {
+                let t = ((x * 7 + y * 13) % 17) as u8;
+                image::Rgb([(x + t as u32) as u8, (y * 2) as u8, 90 + t])
+            },
+        )))
+    }
+
+    #[test]
+    fn truncated_jpeg_is_an_error() {
+        let mut bytes = photo_jpeg();
+        // The lenient decoder of the `image` crate accepts it (gray blocks).
+        bytes.truncate(bytes.len() / 2);
+        assert!(image::load_from_memory(&bytes).is_ok());
+        let e = decode_image(&file(bytes), &Limits::default()).unwrap_err();
+        assert!(e.to_string().contains("cannot be decoded"), "{e}");
+        assert!(e.to_string().contains("test.png"), "{e}");
+    }
+
+    #[test]
+    fn damaged_jpeg_data_is_an_error() {
+        let mut bytes = photo_jpeg();
+        // A byte pair that reads as a reserved marker in the middle of the
+        // compressed data (which the lenient decoder skips). Noise without
+        // such a pair cannot be told from data: JPEG has no checksum.
+        let mid = bytes.len() / 2;
+        bytes[mid] = 0xFF;
+        bytes[mid + 1] = 0x01;
+        let e = decode_image(&file(bytes), &Limits::default()).unwrap_err();
+        assert!(e.to_string().contains("cannot be decoded"), "{e}");
+    }
+
+    /// The strict decoder gives the pixels of the `image` crate's decoder on
+    /// sound files: colour, gray, and the bundled painting.
+    #[test]
+    fn strict_jpeg_matches_the_lenient_decoder_on_sound_files() {
+        let gray = jpeg(DynamicImage::ImageLuma8(image::GrayImage::from_fn(
+            33,
+            17,
+            |x, y| image::Luma([(x * 7 + y * 3) as u8]),
+        )));
+        let painting = std::fs::read(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../assets/paintings/masolino_tabitha.jpeg"),
+        )
+        .unwrap();
+        for bytes in [photo_jpeg(), gray, painting] {
+            let lenient = image::load_from_memory(&bytes).unwrap().into_rgb8();
+            let RgbImage::Srgb8(strict) = decode_image(&file(bytes), &Limits::default()).unwrap()
+            else {
+                panic!("expected 8-bit")
+            };
+            assert_eq!(
+                strict.size(),
+                (lenient.width() as usize, lenient.height() as usize)
+            );
+            assert!(
+                strict
+                    .data()
+                    .iter()
+                    .zip(lenient.pixels())
+                    .all(|(a, b)| *a == b.0)
+            );
+        }
     }
 
     #[test]
