@@ -76,7 +76,7 @@ struct RunArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     quiet: bool,
-    /// Worker threads (default: all cores). Results are identical for any count.
+    /// Worker threads (default, or 0: all cores). Results are identical for any count.
     #[arg(long)]
     threads: Option<usize>,
     /// Cache budget in MiB (default: a quarter of physical memory).
@@ -133,6 +133,31 @@ pub fn main() -> ExitCode {
             ExitCode::from(e.code)
         }
     }
+}
+
+/// Whether `dir` is, or can become, a folder: it and its nearest existing
+/// ancestor must be folders (nothing is created here).
+fn check_out_dir(dir: &Path) -> Result<(), String> {
+    for a in dir.ancestors().filter(|a| !a.as_os_str().is_empty()) {
+        match std::fs::metadata(a) {
+            Ok(m) if m.is_dir() => return Ok(()),
+            Ok(_) if a == dir => {
+                return Err(format!(
+                    "--out {}: is a file, not a folder; give a folder for the outputs",
+                    dir.display()
+                ));
+            }
+            Ok(_) => {
+                return Err(format!(
+                    "--out {}: {} is a file, so the folder cannot be created there",
+                    dir.display(),
+                    a.display()
+                ));
+            }
+            Err(_) => {}
+        }
+    }
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<(), CliError> {
@@ -349,6 +374,9 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
             .unwrap_or("graph");
         Path::new("out").join(stem)
     });
+    // Before the evaluation, which may take minutes: a folder that cannot
+    // hold the outputs is a usage error now, not a failure after the work.
+    check_out_dir(&out_dir).map_err(CliError::usage)?;
     let mut config = EngineConfig::default();
     if let Some(mb) = args.cache_mb {
         config.cache_budget = mb << 20;
@@ -368,7 +396,7 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     let eval = match args.threads {
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n.max(1))
+                .num_threads(n)
                 .thread_name(|i| format!("rilievo-worker-{i}"))
                 .build()
                 .map_err(|e| CliError::usage(format!("cannot start {n} threads ({e})")))?;

@@ -232,6 +232,31 @@ fn truncated_jpeg_is_a_clear_error_and_writes_nothing() {
     assert_no_files(&out);
 }
 
+/// An `--out` that cannot be a folder is refused before the evaluation, and
+/// the file in the way is left as it was.
+#[test]
+fn out_that_is_a_file_is_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(tmp.path().join("taken"), b"keep me").unwrap();
+    for (out, needle) in [
+        ("taken", "--out taken: is a file, not a folder"),
+        (
+            "taken/sub",
+            "taken is a file, so the folder cannot be created",
+        ),
+    ] {
+        let err = fails(
+            tmp.path(),
+            &["run", &default_graph(), "--out", out],
+            2,
+            &[needle],
+        );
+        // Refused before evaluating: no node ran.
+        assert!(!err.contains("computed"), "{err}");
+    }
+    assert_eq!(std::fs::read(tmp.path().join("taken")).unwrap(), b"keep me");
+}
+
 #[test]
 fn image_over_the_pixel_limit_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
