@@ -14,7 +14,9 @@
 //! than randomly directed segments would give the best point of the search;
 //! below [`CONFIDENT`]
 //! the scene's report asks the user to check V). Manual mode takes a point in
-//! painting pixels.
+//! painting pixels; lines mode takes orthogonals the user draws along the
+//! painting (two ends each) and puts V where they meet, reporting how far
+//! each drawn line misses it.
 //! An optional `labels` input lets the user say which segments' lines count
 //! (`lines_in`: e.g. the floor and the loggia, not the figures).
 
@@ -246,9 +248,10 @@ const PARAMS: &[ParamSpec] = &[
         name: "mode",
         kind: ParamKind::Choice {
             default: "auto",
-            choices: &["auto", "manual"],
+            choices: &["auto", "manual", "lines"],
         },
-        doc: "auto: from straight line segments (RANSAC); manual: `point`",
+        doc: "auto: from straight line segments (RANSAC); manual: `point`; lines: where the \
+              orthogonals drawn in `lines` meet",
     },
     ParamSpec {
         name: "point",
@@ -256,6 +259,12 @@ const PARAMS: &[ParamSpec] = &[
             default: [0.0, 0.0],
         },
         doc: "the vanishing point in manual mode, in painting pixels (may lie outside the picture)",
+    },
+    ParamSpec {
+        name: "lines",
+        kind: ParamKind::Points,
+        doc: "lines mode: the two ends of each orthogonal drawn along the painting, in painting \
+              pixels, `[(x0, y0), (x1, y1), (x2, y2), (x3, y3), ...]` (at least two lines)",
     },
     ParamSpec {
         name: "min_length_frac",
@@ -310,7 +319,8 @@ impl Node for VanishingPoint {
          (LSD-style detector, seeded RANSAC scored by the spread of the supporting lines \
          around V, weighted least squares) with a confidence in [0, 1] = strength of the \
          support × its spread around V × its significance over chance (stats \
-         `support_diag`, `spread`, `significance_sigma`), or given by hand."
+         `support_diag`, `spread`, `significance_sigma`); or given by hand, as a point or as \
+         orthogonals drawn along the painting (V where they meet, with each line's miss)."
     }
     fn inputs(&self) -> &'static [PortSpec] {
         INPUTS
@@ -347,7 +357,29 @@ impl Node for VanishingPoint {
         let filter = resolve_filter(params.map("lines_in")?, labels)?;
         let diag = (size.0 as f64).hypot(size.1 as f64);
         let mut stats = Vec::new();
-        let scene = if params.text("mode")? == "manual" {
+        let mode = params.text("mode")?;
+        let scene = if mode == "lines" {
+            let painting = (size.0 as f64 / ctx.scale, size.1 as f64 / ctx.scale);
+            let (v, miss) = drawn_meeting_point(params.points("lines")?, painting)?;
+            let rms = (miss.iter().map(|m| m * m).sum::<f64>() / miss.len() as f64).sqrt();
+            let (worst, max) = miss
+                .iter()
+                .enumerate()
+                .fold((0, 0.0), |b, (i, &m)| if m > b.1 { (i, m) } else { b });
+            stats.push(("drawn_lines", Stat::Int(miss.len() as i64)));
+            stats.push(("rms_miss_px", Stat::Float(rms)));
+            stats.push(("max_miss_px", Stat::Float(max)));
+            let mut scene = Scene::new(size, [v[0] * ctx.scale, v[1] * ctx.scale], 1.0);
+            scene.notes.push(format!(
+                "vanishing point where {} drawn lines meet, at ({:.1}, {:.1}) painting px: they \
+                 miss it by {rms:.1} px RMS, line {} most ({max:.1} px)",
+                miss.len(),
+                v[0],
+                v[1],
+                worst + 1
+            ));
+            scene
+        } else if mode == "manual" {
             let [x, y] = params.point("point")?;
             let mut scene = Scene::new(size, [x * ctx.scale, y * ctx.scale], 1.0);
             scene.notes.push(format!(
@@ -380,8 +412,8 @@ impl Node for VanishingPoint {
                         scene.notes.push(format!(
                             "low confidence ({:.2} < {CONFIDENT}): few long lines converge on \
                              V, or only from one side, or no more than chance would give; check \
-                             it, or set `mode` to \"manual\" or restrict `lines_in` to the \
-                             architecture",
+                             it: restrict `lines_in` to the architecture, or set `mode` to \
+                             \"lines\" and draw two or more orthogonals, or to \"manual\"",
                             e.confidence
                         ));
                     }
@@ -411,6 +443,69 @@ impl Node for VanishingPoint {
             );
         }
         Ok(finish(scene, stats))
+    }
+}
+
+/// Where the lines drawn as `points` (pairs of ends, painting pixels) meet,
+/// and each line's miss, on a painting of `size` pixels.
+fn drawn_meeting_point(
+    points: &[[f64; 2]],
+    size: (f64, f64),
+) -> Result<([f64; 2], Vec<f64>), NodeError> {
+    if points.len() % 2 == 1 {
+        return Err(param_error(
+            "lines",
+            format!(
+                "has {} points; give the two ends of each line (an even number)",
+                points.len()
+            ),
+        ));
+    }
+    if points.len() < 4 {
+        return Err(param_error(
+            "lines",
+            format!(
+                "has {} line(s); mode \"lines\" needs at least 2 drawn orthogonals",
+                points.len() / 2
+            ),
+        ));
+    }
+    let segs: Vec<LineSegment> = points
+        .chunks_exact(2)
+        .map(|p| LineSegment {
+            a: p[0],
+            b: p[1],
+            width: 1.0,
+        })
+        .collect();
+    if let Some(i) = segs.iter().position(|g| g.length() < 1.0) {
+        return Err(param_error(
+            "lines",
+            format!(
+                "line {} is shorter than a pixel (its ends are ({}, {}) and ({}, {})); draw it \
+                 along the orthogonal",
+                i + 1,
+                segs[i].a[0],
+                segs[i].a[1],
+                segs[i].b[0],
+                segs[i].b[1]
+            ),
+        ));
+    }
+    let diag = size.0.hypot(size.1);
+    let far = |v: [f64; 2]| {
+        (v[0] - size.0 / 2.0).hypot(v[1] - size.1 / 2.0) > MAX_DISTANCE_DIAGONALS * diag
+    };
+    match robust::meeting_point(&segs) {
+        Some((v, miss)) if !far(v) => Ok((v, miss)),
+        _ => Err(param_error(
+            "lines",
+            format!(
+                "the {} drawn lines are parallel or meet more than {MAX_DISTANCE_DIAGONALS} \
+                 image diagonals away; draw orthogonals (lines that recede towards V)",
+                segs.len()
+            ),
+        )),
     }
 }
 

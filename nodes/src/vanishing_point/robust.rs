@@ -287,6 +287,35 @@ fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
     Some([(c * r0 - b * r1) / det, (a * r1 - b * r0) / det])
 }
 
+/// Where hand-drawn segments meet: their least-squares intersection
+/// (weighted by squared length, as the automatic estimate's refinement),
+/// with each segment's perpendicular miss of it, in the segments' units.
+/// `None` when they are (nearly) parallel or a segment has no length.
+pub fn meeting_point(segs: &[LineSegment]) -> Option<([f64; 2], Vec<f64>)> {
+    let lines: Vec<Line> = segs
+        .iter()
+        .map(|g| {
+            let dir = g.dir();
+            Line {
+                mid: g.mid(),
+                dir,
+                normal: [-dir[1], dir[0]],
+                len: g.length(),
+            }
+        })
+        .collect();
+    if lines.iter().any(|l| l.len.is_nan() || l.len <= 0.0) {
+        return None;
+    }
+    let refs: Vec<&Line> = lines.iter().collect();
+    let v = least_squares(&refs)?;
+    let miss = lines
+        .iter()
+        .map(|l| dot(l.normal, [v[0] - l.mid[0], v[1] - l.mid[1]]).abs())
+        .collect();
+    Some((v, miss))
+}
+
 /// The vanishing point of `segs` (see the module doc).
 pub fn robust_vanishing_point(
     segs: &[LineSegment],

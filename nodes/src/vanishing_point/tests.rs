@@ -104,6 +104,119 @@ fn manual_point_is_scaled_and_may_lie_outside() {
     assert!(s.report().contains("V outside the picture"));
 }
 
+/// `lines` mode: ends of drawn lines as consecutive points.
+fn drawn(lines: &[[f64; 4]]) -> ParamValue {
+    ParamValue::Points(
+        lines
+            .iter()
+            .flat_map(|l| [[l[0], l[1]], [l[2], l[3]]])
+            .collect(),
+    )
+}
+
+fn lines_mode(w: usize, h: usize, lines: &[[f64; 4]], scale: f64) -> Result<Outputs, NodeError> {
+    eval(
+        Raster::filled(w, h, 0.5),
+        None,
+        &[
+            ("mode", ParamValue::Text("lines".into())),
+            ("lines", drawn(lines)),
+        ],
+        scale,
+    )
+}
+
+#[test]
+fn drawn_lines_meet_at_v_at_any_scale_even_outside() {
+    // Four exact orthogonals through V = (260, -30), above the picture.
+    let v = [260.0, -30.0];
+    let lines: Vec<[f64; 4]> = [(40.0, 180.0), (90.0, 190.0), (330.0, 200.0), (390.0, 150.0)]
+        .iter()
+        .map(|&(x, y)| {
+            let t = 0.6;
+            [x, y, x + t * (v[0] - x), y + t * (v[1] - y)]
+        })
+        .collect();
+    for scale in [1.0, 0.25] {
+        let out = lines_mode(400, 200, &lines, scale).unwrap();
+        let s = scene_of(&out);
+        let [x, y] = s.vanishing_point;
+        assert!(
+            (x - v[0] * scale).abs() < 1e-9 && (y - v[1] * scale).abs() < 1e-9,
+            "({x}, {y}) at scale {scale}"
+        );
+        assert_eq!(s.confidence, 1.0);
+        assert!(matches!(out.stats.get("max_miss_px"), Some(Stat::Float(m)) if *m < 1e-9));
+        assert!(s.notes.iter().any(|n| n.contains("4 drawn lines meet")));
+    }
+}
+
+/// The plain Perugino's four painted paving stripes, as a user would draw
+/// them (the ends picked in `scripts/vp_reference/pe_plain.json`): V lands at
+/// the foot of the temple's door, (380.4, 185.9), 4.7 px from the
+/// edge-profile fit of the same stripes, and the report says how far each
+/// line misses (4.9 px RMS).
+#[test]
+fn drawn_paving_stripes_place_the_perugino_v_in_the_door() {
+    let lines = [
+        [205.0, 243.0, 308.0, 206.0],
+        [300.0, 277.0, 370.0, 205.0],
+        [445.0, 212.0, 585.0, 257.0],
+        [590.0, 218.0, 765.0, 247.0],
+    ];
+    let out = lines_mode(800, 445, &lines, 1.0).unwrap();
+    let s = scene_of(&out);
+    let [x, y] = s.vanishing_point;
+    // The refined fit of the same four stripes: (384.7, 183.9), se 11 px.
+    assert!((x - 384.7).hypot(y - 183.9) < 11.0, "({x:.1}, {y:.1})");
+    // The door opening spans x 388–415, y 155–192 (give or take the fit).
+    assert!(
+        (370.0..=420.0).contains(&x) && (150.0..=200.0).contains(&y),
+        "({x:.1}, {y:.1})"
+    );
+    let Some(Stat::Float(rms)) = out.stats.get("rms_miss_px") else {
+        panic!("no rms_miss_px")
+    };
+    assert!(*rms > 0.0 && *rms < 15.0, "{rms}");
+}
+
+#[test]
+fn drawn_lines_errors_name_the_problem() {
+    let cases: &[(&[[f64; 4]], &str)] = &[
+        (&[[0.0, 0.0, 10.0, 10.0]], "needs at least 2"),
+        (
+            &[[0.0, 0.0, 10.0, 10.0], [5.0, 5.0, 5.2, 5.2]],
+            "line 2 is shorter than a pixel",
+        ),
+        (
+            &[[0.0, 0.0, 100.0, 10.0], [0.0, 20.0, 100.0, 30.0]],
+            "parallel or meet more than",
+        ),
+    ];
+    for (lines, needle) in cases {
+        let e = lines_mode(200, 100, lines, 1.0).unwrap_err().to_string();
+        assert!(e.contains("`lines`") && e.contains(needle), "{e}");
+    }
+    let odd = eval(
+        Raster::filled(200, 100, 0.5),
+        None,
+        &[
+            ("mode", ParamValue::Text("lines".into())),
+            (
+                "lines",
+                ParamValue::Points(vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]),
+            ),
+        ],
+        1.0,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        odd.contains("has 3 points") && odd.contains("even number"),
+        "{odd}"
+    );
+}
+
 #[test]
 fn a_featureless_image_asks_for_a_manual_point() {
     let out = eval(Raster::filled(100, 80, 0.5), None, &[], 1.0).unwrap();
