@@ -175,61 +175,36 @@ fn quiet_prints_nothing() {
     assert!(o.stdout.is_empty() && o.stderr.is_empty());
 }
 
+/// A file cut short is refused, naming it, and nothing is written: a PNG,
+/// and a JPEG, which lenient decoders accept (the missing blocks come back
+/// gray).
 #[test]
-fn truncated_png_is_a_clear_error_and_writes_nothing() {
+fn truncated_images_are_a_clear_error_and_write_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let img = image::RgbImage::from_fn(64, 64, |x, y| image::Rgb([x as u8, y as u8, 0]));
     let full = tmp.path().join("full.png");
     img.save(&full).unwrap();
-    let bytes = std::fs::read(&full).unwrap();
-    std::fs::write(tmp.path().join("cut.png"), &bytes[..bytes.len() / 2]).unwrap();
-    let out = tmp.path().join("out");
-    fails(
-        tmp.path(),
-        &[
-            "run",
-            &default_graph(),
-            "--input",
-            "painting=cut.png",
-            "--out",
-            "out",
-        ],
-        1,
-        &[
-            "node `painting` (load_image)",
-            "cut.png",
-            "cannot be decoded",
-        ],
-    );
-    assert_no_files(&out);
-}
-
-/// A JPEG cut short decodes without complaint in lenient decoders (the
-/// missing blocks come back gray); here it is refused and nothing is written.
-#[test]
-fn truncated_jpeg_is_a_clear_error_and_writes_nothing() {
-    let tmp = tempfile::tempdir().unwrap();
-    let bytes = std::fs::read(repo().join("assets/paintings/masolino_tabitha.jpeg")).unwrap();
-    std::fs::write(tmp.path().join("cut.jpg"), &bytes[..bytes.len() / 3]).unwrap();
-    let out = tmp.path().join("out");
-    fails(
-        tmp.path(),
-        &[
-            "run",
-            &default_graph(),
-            "--input",
-            "painting=cut.jpg",
-            "--out",
-            "out",
-        ],
-        1,
-        &[
-            "node `painting` (load_image)",
-            "cut.jpg",
-            "cannot be decoded",
-        ],
-    );
-    assert_no_files(&out);
+    let png = std::fs::read(&full).unwrap();
+    let jpeg = std::fs::read(repo().join("assets/paintings/masolino_tabitha.jpeg")).unwrap();
+    std::fs::write(tmp.path().join("cut.png"), &png[..png.len() / 2]).unwrap();
+    std::fs::write(tmp.path().join("cut.jpg"), &jpeg[..jpeg.len() / 3]).unwrap();
+    for name in ["cut.png", "cut.jpg"] {
+        let out = tmp.path().join("out");
+        fails(
+            tmp.path(),
+            &[
+                "run",
+                &default_graph(),
+                "--input",
+                &format!("painting={name}"),
+                "--out",
+                "out",
+            ],
+            1,
+            &["node `painting` (load_image)", name, "cannot be decoded"],
+        );
+        assert_no_files(&out);
+    }
 }
 
 /// An `--out` that cannot be a folder is refused before the evaluation, and

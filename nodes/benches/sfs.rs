@@ -394,6 +394,14 @@ fn bench_heights(c: &mut Criterion) {
     g.finish();
 }
 
+/// Z_rough of `labels` (inflation's default smoothing) at preview `scale`.
+fn z_rough(labels: &Labels, scale: f64) -> Raster<f32> {
+    let cancel = CancelToken::new();
+    let ctx = EvalCtx::new(scale, Limits::default(), &cancel, &|_| {});
+    rilievo_nodes::inflate::z_rough(labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
+        .unwrap()
+}
+
 fn bench_preview(c: &mut Criterion) {
     if !group("preview") {
         return;
@@ -404,11 +412,7 @@ fn bench_preview(c: &mut Criterion) {
     let shade = peer_shade(w, h);
     let y = Raster::from_vec(w, h, shade).unwrap();
     let labels = peer_labels(w, h);
-    let cancel = CancelToken::new();
-    let ctx = EvalCtx::new(0.25, Limits::default(), &cancel, &|_| {});
-    let zr =
-        rilievo_nodes::inflate::z_rough(&labels, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
-            .unwrap();
+    let zr = z_rough(&labels, 0.25);
     // The peer shades with image-frame normals (y down); the node's light is
     // in the paper frame (y up).
     let l = light();
@@ -588,11 +592,7 @@ fn report_scale_gap(
     let (w2, h2) = (2 * w, 2 * h);
     let y2 = Raster::from_vec(w2, h2, peer_shade(w2, h2)).unwrap();
     let labels2 = peer_labels(w2, h2);
-    let cancel = CancelToken::new();
-    let ctx = EvalCtx::new(0.5, Limits::default(), &cancel, &|_| {});
-    let zr2 =
-        rilievo_nodes::inflate::z_rough(&labels2, 0.01, rilievo_nodes::inflate::Method::Fast, &ctx)
-            .unwrap();
+    let zr2 = z_rough(&labels2, 0.5);
     let loose = env_or("SFS_BENCH_TOL", 1e-2);
     for lambda in [2.25, 4.0] {
         let s = Settings { lambda, ..d };
