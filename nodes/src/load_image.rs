@@ -7,8 +7,8 @@
 //! panic. JPEG is decoded in strict mode ([`decode_jpeg_strict`]): a file
 //! cut short or damaged in its compressed data is refused, where a lenient
 //! decoder would fill the missing blocks with gray and a relief would be
-//! milled from them. Gray images are expanded to RGB, alpha is dropped, and at a preview
-//! scale below 1 the image is box-filtered down.
+//! milled from them. Gray images are expanded to RGB, alpha is dropped, and
+//! at a preview scale below 1 the image is box-filtered down.
 
 use std::io::Cursor;
 use std::sync::Arc;
@@ -59,6 +59,14 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
         return Err(err("has no pixels".to_string()));
     }
     if probe_format == Some(ImageFormat::Jpeg) {
+        // The decoder's output buffer, 3 bytes per pixel, is its largest.
+        if pixels * 3 > limits.max_alloc_bytes {
+            return Err(err(format!(
+                "needs {:.1} GB to decode, over the allocation limit of {:.1} GB",
+                (pixels * 3) as f64 / 1e9,
+                limits.max_alloc_bytes as f64 / 1e9
+            )));
+        }
         return decode_jpeg_strict(&file.bytes, (w, h))
             .map_err(|e| err(format!("cannot be decoded: {e}")));
     }
@@ -354,6 +362,16 @@ mod tests {
                     .all(|(a, b)| *a == b.0)
             );
         }
+    }
+
+    #[test]
+    fn jpeg_over_the_allocation_limit_is_refused() {
+        let limits = Limits {
+            max_alloc_bytes: 1000,
+            ..Limits::default()
+        };
+        let e = decode_image(&file(photo_jpeg()), &limits).unwrap_err();
+        assert!(e.to_string().contains("over the allocation limit"), "{e}");
     }
 
     #[test]
