@@ -119,6 +119,14 @@ fn peer_normals(w: usize, h: usize) -> Vec<Option<[f32; 3]>> {
     out
 }
 
+/// The angle between two unit normals, in degrees.
+fn angle_deg(a: [f32; 3], b: [f32; 3]) -> f64 {
+    f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
 /// An environment variable's value, or `default` when unset or unparsable.
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -459,8 +467,7 @@ fn bench_preview(c: &mut Criterion) {
             let (mut sum, mut k) = (0f64, 0usize);
             for (i, (&a, &b)) in n.data().iter().zip(n_ref.data()).enumerate() {
                 if jobs.iter().any(|j| j.label == labels.raster.data()[i]) {
-                    let d = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0);
-                    sum += d.acos().to_degrees();
+                    sum += angle_deg(a, b);
                     k += 1;
                 }
             }
@@ -512,8 +519,9 @@ fn bench_preview(c: &mut Criterion) {
 
 /// `SFS_BENCH_REPORT=truth`: the preview's λ re-runs with the settings of
 /// `SFS_BENCH_TOL`, `SFS_BENCH_MAX` and `SFS_BENCH_LEVELS` (default: the
-/// node's; `SFS_BENCH_INIT=paper` starts from the paper mode's heights), each object's mean angle to its true normals, and per level the
-/// crop and the outer iterations.
+/// node's; `SFS_BENCH_INIT=paper` starts from the paper mode's heights),
+/// each object's mean angle to its true normals, and per level the crop and
+/// the outer iterations.
 fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f32>, jobs: &[Job]) {
     let (w, h) = y.size();
     // The node's light and normals are in the paper frame (y up).
@@ -554,8 +562,7 @@ fn report_truth(y: &Raster<f32>, labels: &Labels, light: [f32; 3], zr: &Raster<f
                 let (mut sum, mut k) = (0f64, 0usize);
                 for (i, (a, b)) in n.data().iter().zip(&truth).enumerate() {
                     if let (true, Some(b)) = (labels.raster.data()[i] == j.label, b) {
-                        let c = f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]);
-                        sum += c.clamp(-1.0, 1.0).acos().to_degrees();
+                        sum += angle_deg(*a, *b);
                         k += 1;
                     }
                 }
@@ -626,20 +633,14 @@ fn report_scale_gap(
                 Some(a.map(|c| c / l))
             })
             .collect();
-        let angle = |a: [f32; 3], b: [f32; 3]| {
-            f64::from(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-                .clamp(-1.0, 1.0)
-                .acos()
-                .to_degrees()
-        };
         for j in jobs {
             let (mut res, mut stop, mut both, mut k) = (0f64, 0f64, 0f64, 0usize);
             for (i, d) in down.iter().enumerate() {
                 if let (true, Some(d)) = (labels.raster.data()[i] == j.label, d) {
                     let (c, l) = (n_conv.data()[i], n_loose.data()[i]);
-                    res += angle(c, *d);
-                    stop += angle(l, c);
-                    both += angle(l, *d);
+                    res += angle_deg(c, *d);
+                    stop += angle_deg(l, c);
+                    both += angle_deg(l, *d);
                     k += 1;
                 }
             }

@@ -158,21 +158,28 @@ struct Line {
     len: f64,
 }
 
+impl Line {
+    /// The line of segment `g`.
+    fn of(g: &LineSegment) -> Self {
+        let dir = g.dir();
+        Self {
+            mid: g.mid(),
+            dir,
+            normal: [-dir[1], dir[0]],
+            len: g.length(),
+        }
+    }
+}
+
 fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     let ex = s.exclude_deg.to_radians().sin();
     segs.iter()
-        .filter_map(|g| {
-            let len = g.length();
-            let dir = g.dir();
+        .map(Line::of)
+        .filter(|l| {
             // |sin| of the angle to the x axis and to the y axis.
-            let near_h = dir[1].abs() < ex;
-            let near_v = dir[0].abs() < ex;
-            (len >= s.min_length && !near_h && !near_v && len.is_finite()).then_some(Line {
-                mid: g.mid(),
-                dir,
-                normal: [-dir[1], dir[0]],
-                len,
-            })
+            let near_h = l.dir[1].abs() < ex;
+            let near_v = l.dir[0].abs() < ex;
+            l.len >= s.min_length && !near_h && !near_v && l.len.is_finite()
         })
         .collect()
 }
@@ -292,18 +299,7 @@ fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
 /// with each segment's perpendicular miss of it, in the segments' units.
 /// `None` when they are (nearly) parallel or a segment has no length.
 pub fn meeting_point(segs: &[LineSegment]) -> Option<([f64; 2], Vec<f64>)> {
-    let lines: Vec<Line> = segs
-        .iter()
-        .map(|g| {
-            let dir = g.dir();
-            Line {
-                mid: g.mid(),
-                dir,
-                normal: [-dir[1], dir[0]],
-                len: g.length(),
-            }
-        })
-        .collect();
+    let lines: Vec<Line> = segs.iter().map(Line::of).collect();
     if lines.iter().any(|l| l.len.is_nan() || l.len <= 0.0) {
         return None;
     }
