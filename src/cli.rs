@@ -410,7 +410,11 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     let result = if eval.ok() {
         write_outputs(&g, &eval, &out_dir).map_err(CliError::failed)
     } else {
-        let msgs: Vec<String> = eval.errors().iter().map(ToString::to_string).collect();
+        let msgs: Vec<String> = eval
+            .errors()
+            .iter()
+            .map(|e| crate::graph::one_line(&e.to_string()).into_owned())
+            .collect();
         Err(CliError::failed(if msgs.is_empty() {
             "the evaluation was cancelled".to_string()
         } else {

@@ -554,6 +554,45 @@ fn syntax_errors_have_a_position() {
 }
 
 #[test]
+fn editor_positions_must_be_finite() {
+    let tmp = tempfile::tempdir().unwrap();
+    for bad in ["at: (0, NaN)", "at: (inf, 0)", "at: (0, 1e7)"] {
+        let g = bad_graph(tmp.path(), "at: (0, 0)", bad);
+        let err = fails(
+            tmp.path(),
+            &["validate", &g],
+            2,
+            &[
+                "bad.ron:",
+                "editor position `at`",
+                "expected finite numbers within",
+            ],
+        );
+        let line = GOOD
+            .replacen("at: (0, 0)", bad, 1)
+            .lines()
+            .position(|l| l.contains(bad));
+        assert!(
+            err.contains(&format!("bad.ron:{}:", line.unwrap() + 1)),
+            "{bad}: {err}"
+        );
+    }
+}
+
+#[test]
+fn a_name_holding_a_newline_still_gives_one_error_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(tmp.path(), "\"lightness.l\"", "\"light\\nness.l\"");
+    let err = fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &["names no node `light\\nness`"],
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+#[test]
 fn graph_file_that_does_not_exist() {
     let tmp = tempfile::tempdir().unwrap();
     fails(

@@ -53,6 +53,10 @@ struct NodeDto {
     at: (f32, f32),
 }
 
+/// Largest |coordinate| of a node's editor position (canvas units): the
+/// editor frames every node, so a position must be finite and not absurd.
+pub const MAX_POSITION: f32 = 1e6;
+
 /// Finds where keys are in the source text, for error positions.
 struct Locator<'a> {
     text: &'a str,
@@ -146,6 +150,20 @@ pub fn from_str_with(
             .find(&n.kind)
             .ok_or_else(|| with_pos(GraphError::new(Some(&id), unknown_kind(&n.kind)), at))?;
         let mut inst = NodeInstance::new(&n.kind);
+        if ![n.at.0, n.at.1].iter().all(|v| v.abs() <= MAX_POSITION) {
+            let a_at = at.and_then(|a| loc.text.get(a..)?.find("at:").map(|i| a + i));
+            return Err(with_pos(
+                GraphError::new(
+                    Some(&id),
+                    format!(
+                        "editor position `at` is ({}, {}); expected finite numbers within \
+                         ±{MAX_POSITION}",
+                        n.at.0, n.at.1
+                    ),
+                ),
+                a_at,
+            ));
+        }
         inst.at = [n.at.0, n.at.1];
         for (name, value) in n.params {
             let p_at = at.and_then(|a| loc.key(&name, a));

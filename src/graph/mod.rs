@@ -137,9 +137,28 @@ impl fmt::Display for GraphError {
             f.write_str(": ")?;
         }
         if let Some(n) = &self.node {
-            write!(f, "node `{n}`: ")?;
+            write!(f, "node `{}`: ", one_line(n))?;
         }
-        f.write_str(&self.message)
+        f.write_str(&one_line(&self.message))
+    }
+}
+
+/// `s` with its control characters escaped (`\n`, `\t`, `\u{1b}`…): a name
+/// read from a file may hold a newline, and an error stays one line.
+pub fn one_line(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.chars().any(char::is_control) {
+        s.chars()
+            .map(|c| {
+                if c.is_control() {
+                    c.escape_default().to_string()
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect::<String>()
+            .into()
+    } else {
+        s.into()
     }
 }
 
