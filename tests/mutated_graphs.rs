@@ -12,22 +12,9 @@ mod common;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
+use rilievo_synth::rng::SplitMix64;
+
 use rilievo::graph::file;
-
-/// xorshift64*, so that a failure names its seed.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 const NUMBERS: &[&str] = &[
     "0",
@@ -79,7 +66,7 @@ fn tokens(text: &str) -> (Spans, Spans) {
 }
 
 /// One random edit of `text` (valid UTF-8 out: byte edits stay ASCII).
-fn mutate(text: &str, rng: &mut Rng) -> String {
+fn mutate(text: &str, rng: &mut SplitMix64) -> String {
     let (strings, numbers) = tokens(text);
     let lines: Vec<&str> = text.lines().collect();
     match rng.below(7) {
@@ -140,7 +127,7 @@ fn damaged_graph_files_parse_and_validate_or_give_one_error_naming_the_file() {
         let text = std::fs::read_to_string(&path).unwrap();
         for i in 0..mutants {
             let seed = (i as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ name.len() as u64;
-            let mut rng = Rng(seed | 1);
+            let mut rng = SplitMix64::new(seed);
             let bad = mutate(&text, &mut rng);
             let got = catch_unwind(AssertUnwindSafe(|| {
                 file::from_str(&bad, Some(&path), &dir).and_then(|g| g.validate().map(|()| g))

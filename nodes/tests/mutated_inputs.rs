@@ -11,6 +11,8 @@
 
 use std::io::Cursor;
 use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use rilievo_synth::rng::SplitMix64;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -20,23 +22,8 @@ use rilievo_nodes::load_labels::decode_labels;
 use rilievo_nodes::node::{Limits, NodeError, SourceFile};
 use rilievo_nodes::svg_labels::svg_labels;
 
-/// xorshift64*: a small deterministic generator, so a failure names its seed.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
-
 /// One random mutation of `sound` (one to three edits).
-fn mutate(sound: &[u8], rng: &mut Rng) -> Vec<u8> {
+fn mutate(sound: &[u8], rng: &mut SplitMix64) -> Vec<u8> {
     let mut b = sound.to_vec();
     for _ in 0..1 + rng.below(3) {
         if b.is_empty() {
@@ -48,12 +35,12 @@ fn mutate(sound: &[u8], rng: &mut Rng) -> Vec<u8> {
             1 => {
                 let n = (1 + rng.below(8)).min(b.len() - at);
                 for v in &mut b[at..at + n] {
-                    *v = rng.next() as u8;
+                    *v = rng.next_u64() as u8;
                 }
             }
             2 => {
                 let n = 1 + rng.below(16);
-                let ins: Vec<u8> = (0..n).map(|_| rng.next() as u8).collect();
+                let ins: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
                 b.splice(at..at, ins);
             }
             3 => {
@@ -140,7 +127,7 @@ fn check_mutants<T>(
     let (mut decoded, mut refused) = (0usize, 0usize);
     for i in 0..mutants() {
         let seed = (salt << 32) ^ (i as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        let mut rng = Rng(seed | 1);
+        let mut rng = SplitMix64::new(seed);
         let bytes = mutate(sound, &mut rng);
         let f = file(name, bytes);
         let got = catch_unwind(AssertUnwindSafe(|| decode(&f)));

@@ -37,6 +37,11 @@ impl SplitMix64 {
         lo + (hi - lo) * self.next_f64()
     }
 
+    /// Uniform integer in `0..n` (0 when `n` is 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        self.int(0, n.saturating_sub(1))
+    }
+
     /// Uniform integer in `lo..=hi` (`lo` when `hi < lo`).
     pub fn int(&mut self, lo: usize, hi: usize) -> usize {
         if hi <= lo {
