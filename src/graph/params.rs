@@ -299,6 +299,48 @@ mod tests {
         assert_eq!(string_text("a\"b\\"), r#""a\"b\\""#);
     }
 
+    proptest::proptest! {
+        /// Any text given to `--set` for any parameter of any node kind: an
+        /// accepted value passes its kind's check and its canonical text reads
+        /// back to the same value; a refused one is one line. Never a panic.
+        #[test]
+        fn any_cli_text_for_any_parameter_is_a_checked_value_or_one_line(
+            text in proptest::prop_oneof![
+                "-?[0-9]{1,4}(\\.[0-9]{1,3})?(e-?[0-9]{1,3})?",
+                "\\(-?[0-9]{1,4}(\\.[0-9])?, ?-?[0-9]{1,4}(\\.[0-9])?(, ?-?[0-9](\\.[0-9]{1,2})?)?\\)",
+                "\\[(\\(-?[0-9]{1,3}, -?[0-9]{1,3}\\),? ?){0,4}\\]",
+                "\\{ ?(\"[a-z_]{1,8}\": ?(-?[0-9]{1,3}(\\.[0-9])?|\"[a-z_]{1,8}\"|true|\\([0-9]{1,3}, [0-9]{1,3}\\)),? ?){0,3}\\}",
+                "[a-z_]{1,14}|true|false|NaN|inf|-inf|\"\"",
+                "[-+0-9.eEaINnfi(),\\[\\]{}\":_# a-z]{0,24}",
+            ],
+            pick in 0usize..10_000,
+        ) {
+            let kinds: Vec<&ParamKind> = rilievo_nodes::ALL
+                .iter()
+                .flat_map(|n| n.params().iter().map(|p| &p.kind))
+                .collect();
+            let kind = kinds[pick % kinds.len()];
+            match from_cli_text(kind, &text) {
+                Ok(v) => {
+                    proptest::prop_assert!(kind.check(&v).is_ok());
+                    let back = from_cli_text(kind, &to_text(&v));
+                    let same = |a: &ParamValue, b: &ParamValue| {
+                        let (mut x, mut y) = (Vec::new(), Vec::new());
+                        a.canonical_bytes(&mut x);
+                        b.canonical_bytes(&mut y);
+                        x == y
+                    };
+                    proptest::prop_assert!(
+                        back.as_ref().is_ok_and(|b| same(b, &v)),
+                        "{text:?} -> {v:?} -> {:?} -> {back:?}",
+                        to_text(&v)
+                    );
+                }
+                Err(e) => proptest::prop_assert!(!e.contains('\n'), "{e}"),
+            }
+        }
+    }
+
     #[test]
     fn cli_accepts_bare_words_for_choices() {
         assert_eq!(
