@@ -527,29 +527,12 @@ mod tests {
     }
 
     fn eval_node(params: &[(&str, ParamValue)]) -> Result<Outputs, NodeError> {
-        let node = ClassifyPlanes;
-        let inputs = vec![
+        let inputs = [
             Some(Value::Scene(Arc::new(scene()))),
             Some(Value::Labels(Arc::new(room()))),
         ];
-        let values: Vec<ParamValue> = node
-            .params()
-            .iter()
-            .map(|p| {
-                params
-                    .iter()
-                    .find(|(n, _)| *n == p.name)
-                    .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
-            })
-            .collect();
-        let files = BTreeMap::new();
         let cancel = crate::node::CancelToken::new();
-        let ctx = EvalCtx::new(1.0, crate::node::Limits::default(), &cancel, &|_| {});
-        node.eval(
-            &Inputs::new(node.inputs(), &inputs),
-            &Params::new(node.params(), &values, &files),
-            &ctx,
-        )
+        crate::testing::eval_with(&ClassifyPlanes, &inputs, params, 1.0, &cancel)
     }
 
     #[test]

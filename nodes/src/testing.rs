@@ -1,5 +1,6 @@
 //! Tiny inputs of every port type, so that registry-wide tests (here and in
-//! the engine) can evaluate any node without knowing it.
+//! the engine) can evaluate any node without knowing it, and [`eval_with`],
+//! the one way tests evaluate a node on given inputs and parameters.
 //!
 //! Source nodes get a tiny file of the kind their `path` parameter expects,
 //! chosen by node kind in [`tiny_file`].
@@ -10,7 +11,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use crate::node::{
-    CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, Params, SourceFile,
+    CancelToken, EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamValue, Params,
+    SourceFile,
 };
 use crate::raster::Raster;
 use crate::scene::{Plane, PlaneClass, Scene};
@@ -110,6 +112,36 @@ pub fn tiny_file(kind: &str) -> SourceFile {
         path: PathBuf::from(format!("tiny-{kind}.png")),
         bytes: bytes.into(),
     }
+}
+
+/// Evaluates `node` on `inputs` (one per input port, `None` where an optional
+/// one is unconnected) with its default parameters overridden by `params`
+/// (not checked: a test may pass a value the node must refuse), at preview
+/// `scale`, cancellable through `cancel`.
+pub fn eval_with(
+    node: &dyn Node,
+    inputs: &[Option<Value>],
+    params: &[(&str, ParamValue)],
+    scale: f64,
+    cancel: &CancelToken,
+) -> Result<Outputs, NodeError> {
+    let values: Vec<ParamValue> = node
+        .params()
+        .iter()
+        .map(|p| {
+            params
+                .iter()
+                .find(|(n, _)| *n == p.name)
+                .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
+        })
+        .collect();
+    let files = BTreeMap::new();
+    let ctx = EvalCtx::new(scale, Limits::default(), cancel, &|_| {});
+    node.eval(
+        &Inputs::new(node.inputs(), inputs),
+        &Params::new(node.params(), &values, &files),
+        &ctx,
+    )
 }
 
 /// Evaluates `node` with tiny inputs on every port and default parameters.

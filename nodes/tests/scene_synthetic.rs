@@ -7,9 +7,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use rilievo_nodes::node::{
-    CancelToken, EvalCtx, Inputs, Limits, Node, Outputs, ParamValue, Params,
-};
+use rilievo_nodes::node::{CancelToken, EvalCtx, Limits, Node, Outputs, ParamValue};
 use rilievo_nodes::raster::Raster;
 use rilievo_nodes::scene::{PlaneClass, Scene};
 use rilievo_nodes::value::{Labels, RgbImage, Segment, Stat, Value};
@@ -18,25 +16,8 @@ use rilievo_synth::{Painting, RoomConfig, RoomScene, SegmentKind};
 
 fn eval(node: &dyn Node, inputs: Vec<Value>, params: &[(&str, ParamValue)]) -> Outputs {
     let inputs: Vec<Option<Value>> = inputs.into_iter().map(Some).collect();
-    let values: Vec<ParamValue> = node
-        .params()
-        .iter()
-        .map(|p| {
-            params
-                .iter()
-                .find(|(n, _)| *n == p.name)
-                .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
-        })
-        .collect();
-    let files = BTreeMap::new();
-    let cancel = CancelToken::new();
-    let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
-    node.eval(
-        &Inputs::new(node.inputs(), &inputs),
-        &Params::new(node.params(), &values, &files),
-        &ctx,
-    )
-    .unwrap_or_else(|e| panic!("{} failed: {e}", node.kind()))
+    rilievo_nodes::testing::eval_with(node, &inputs, params, 1.0, &CancelToken::new())
+        .unwrap_or_else(|e| panic!("{} failed: {e}", node.kind()))
 }
 
 fn labels_of(p: &Painting) -> Labels {

@@ -281,9 +281,6 @@ fn probe_caps() {
 
 // ---- the node, bad input, determinism, cancellation ----
 
-use crate::node::{Inputs, Params};
-use std::collections::BTreeMap;
-
 /// Evaluates the node with its defaults overridden by `over`.
 fn eval_node(
     y: &Raster<f32>,
@@ -292,29 +289,13 @@ fn eval_node(
     over: &[(&str, ParamValue)],
     cancel: &CancelToken,
 ) -> Result<Outputs, NodeError> {
-    let node = Sfs;
-    let inputs = vec![
+    let inputs = [
         Some(Value::Gray(Arc::new(y.clone()))),
         Some(Value::Labels(Arc::new(labels.clone()))),
         Some(Value::Light(light)),
         None,
     ];
-    let values: Vec<ParamValue> = node
-        .params()
-        .iter()
-        .map(|p| {
-            over.iter()
-                .find(|(n, _)| *n == p.name)
-                .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
-        })
-        .collect();
-    let files = BTreeMap::new();
-    let ctx = EvalCtx::new(1.0, crate::node::Limits::default(), cancel, &|_| {});
-    node.eval(
-        &Inputs::new(node.inputs(), &inputs),
-        &Params::new(node.params(), &values, &files),
-        &ctx,
-    )
+    crate::testing::eval_with(&Sfs, &inputs, over, 1.0, cancel)
 }
 
 fn outputs_are_finite(out: &Outputs) -> (Raster<f32>, Raster<[f32; 3]>) {

@@ -15,31 +15,15 @@ fn eval(
     scale: f64,
 ) -> Result<Outputs, NodeError> {
     let node = VanishingPoint;
-    let inputs = vec![
+    for (name, v) in params {
+        let spec = node.params().iter().find(|p| p.name == *name).unwrap();
+        spec.kind.check(v).unwrap();
+    }
+    let inputs = [
         Some(Value::Gray(Arc::new(gray))),
         labels.map(|l| Value::Labels(Arc::new(l))),
     ];
-    let values: Vec<ParamValue> = node
-        .params()
-        .iter()
-        .map(|p| {
-            params
-                .iter()
-                .find(|(n, _)| *n == p.name)
-                .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
-        })
-        .collect();
-    for (p, v) in node.params().iter().zip(&values) {
-        p.kind.check(v).unwrap();
-    }
-    let files = BTreeMap::new();
-    let cancel = CancelToken::new();
-    let ctx = EvalCtx::new(scale, Limits::default(), &cancel, &|_| {});
-    node.eval(
-        &Inputs::new(node.inputs(), &inputs),
-        &Params::new(node.params(), &values, &files),
-        &ctx,
-    )
+    crate::testing::eval_with(&node, &inputs, params, scale, &CancelToken::new())
 }
 
 fn scene_of(out: &Outputs) -> Arc<Scene> {
