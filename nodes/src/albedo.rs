@@ -24,7 +24,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::node::{
-    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec, param_error,
+    EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
 };
 use crate::raster::Raster;
 use crate::segments::{self, Dense};
@@ -472,15 +472,7 @@ impl Node for Albedo {
         let percentile = params.float("percentile")?;
         let mut explicit: Vec<Option<f64>> = vec![None; labels.segments.len()];
         for (name, v) in params.map("albedo")? {
-            let seg = labels.find(name).ok_or_else(|| {
-                param_error(
-                    "albedo",
-                    format!(
-                        "names segment \"{name}\", which is not in the label map; known segments: {}",
-                        segments::known_names(labels)
-                    ),
-                )
-            })?;
+            let seg = segments::find_segment(labels, "albedo", name)?;
             let i = labels
                 .segments
                 .iter()

@@ -28,7 +28,6 @@ use rayon::prelude::*;
 
 use crate::node::{
     EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, ParamValue, Params, PortSpec,
-    param_error,
 };
 use crate::raster::Raster;
 use crate::scene::{PlaneClass, Scene};
@@ -276,16 +275,7 @@ fn weight_param(
 ) -> Result<BTreeMap<u32, f64>, NodeError> {
     let mut out = BTreeMap::new();
     for (seg, v) in params.map(name)? {
-        let s = labels.find(seg).ok_or_else(|| {
-            let known: Vec<&str> = labels.segments.iter().map(|s| s.name.as_str()).collect();
-            param_error(
-                name,
-                format!(
-                    "names segment `{seg}`, which is not in the labels (segments: {})",
-                    known.join(", ")
-                ),
-            )
-        })?;
+        let s = crate::segments::find_segment(labels, name, seg)?;
         if let ParamValue::Float(f) = v {
             out.insert(s.label, *f);
         }
@@ -671,6 +661,9 @@ mod tests {
         let e = weight_param(&p, &labels, "gain_by_segment")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("`sky`") && e.contains("floor, far, near"), "{e}");
+        assert!(
+            e.contains("\"sky\"") && e.contains("\"floor\", \"far\", \"near\""),
+            "{e}"
+        );
     }
 }

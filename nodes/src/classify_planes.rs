@@ -25,7 +25,8 @@ use crate::node::{
     param_error,
 };
 use crate::plane_geometry::segment_geometry;
-use crate::scene::{Oblique, ObliqueType, Plane, PlaneClass, Scene, find_segment};
+use crate::scene::{Oblique, ObliqueType, Plane, PlaneClass, Scene};
+use crate::segments::find_segment;
 use crate::value::{Labels, PortType, Stat, Value};
 
 /// The user's annotations for [`classify_planes`], resolved to labels and in

@@ -308,15 +308,7 @@ impl Node for Light {
         let labels = inputs.labels_opt("labels")?.ok_or_else(|| need("labels"))?;
         crate::check::same_size("labels", labels.raster.size(), "gray", gray.size())?;
         let region = params.text("region")?;
-        let seg = labels.find(region).ok_or_else(|| {
-            param_error(
-                "region",
-                format!(
-                    "is \"{region}\", which is not a segment of the label map; known segments: {}",
-                    segments::known_names(labels)
-                ),
-            )
-        })?;
+        let seg = segments::find_segment(labels, "region", region)?;
         let est = estimate_light(gray, labels, seg.label)
             .map_err(|m| param_error("region", format!("\"{}\" {m}", seg.name)))?;
         let (cx, cy, r) = est.circle;

@@ -35,7 +35,8 @@ use crate::node::{
     param_error,
 };
 use crate::plane_geometry::{Adjacency, SegmentGeometry, segment_geometry};
-use crate::scene::{PlaneClass, Scene, find_segment};
+use crate::scene::{PlaneClass, Scene};
+use crate::segments::find_segment;
 use crate::value::{Labels, PortType, Stat, Value, WARNING_STAT};
 
 /// The user's annotations for [`plane_tree`], resolved to labels, points in

@@ -365,15 +365,7 @@ fn resolve<'m>(
 ) -> Result<BTreeMap<u32, &'m ParamValue>, NodeError> {
     let mut out = BTreeMap::new();
     for (seg, v) in params.map(name)? {
-        let s = labels.find(seg).ok_or_else(|| {
-            param_error(
-                name,
-                format!(
-                    "names segment \"{seg}\", which is not in the label map; known segments: {}",
-                    segments::known_names(labels)
-                ),
-            )
-        })?;
+        let s = segments::find_segment(labels, name, seg)?;
         out.insert(s.label, v);
     }
     Ok(out)

@@ -7,8 +7,8 @@
 
 use std::fmt::Write as _;
 
-use crate::node::{NodeError, param_error};
-use crate::value::{Labels, Segment};
+use crate::node::NodeError;
+use crate::value::Labels;
 
 /// The class of a segment's plane (paper §2.2, Fig. 8).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -282,30 +282,4 @@ impl Scene {
         }
         s
     }
-}
-
-/// The segment `name` of `labels` for parameter `param`, or an error that
-/// lists the known segments.
-pub fn find_segment<'a>(
-    labels: &'a Labels,
-    param: &str,
-    name: &str,
-) -> Result<&'a Segment, NodeError> {
-    labels.find(name).ok_or_else(|| {
-        const SHOWN: usize = 20;
-        let mut known: Vec<&str> = labels.segments.iter().map(|s| s.name.as_str()).collect();
-        let more = known.len().saturating_sub(SHOWN);
-        known.truncate(SHOWN);
-        let mut list = known.join(", ");
-        if more > 0 {
-            let _ = write!(list, " and {more} more");
-        }
-        if list.is_empty() {
-            list = "none: the labels have no segments".to_string();
-        }
-        param_error(
-            param,
-            format!("names segment \"{name}\", which is not in the labels (known: {list})"),
-        )
-    })
 }

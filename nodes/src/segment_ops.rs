@@ -15,7 +15,6 @@ use std::sync::Arc;
 
 use crate::node::{
     EvalCtx, Inputs, Node, NodeError, Outputs, ParamKind, ParamSpec, ParamValue, Params, PortSpec,
-    param_error,
 };
 use crate::raster::Raster;
 use crate::value::{Labels, PortType, Segment, Stat, Value};
@@ -42,17 +41,6 @@ pub struct OpsReport {
     pub hole_px: usize,
     /// Specks removed.
     pub specks: usize,
-}
-
-fn unknown(labels: &Labels, name: &str) -> NodeError {
-    let known: Vec<&str> = labels.segments.iter().map(|s| s.name.as_str()).collect();
-    param_error(
-        "merge",
-        format!(
-            "names the segment \"{name}\", which does not exist; known segments: {}",
-            known.join(", ")
-        ),
-    )
 }
 
 /// The 4-connected components of `r`: per pixel the component index, and
@@ -157,11 +145,8 @@ pub fn segment_ops(labels: &Labels, ops: &SegmentOps) -> Result<(Labels, OpsRepo
     let mut report = OpsReport::default();
     let mut map: Vec<u32> = (0..=labels.max_label()).collect();
     for (from, to) in &ops.merge {
-        let a = labels
-            .find(from)
-            .ok_or_else(|| unknown(labels, from))?
-            .label;
-        let b = labels.find(to).ok_or_else(|| unknown(labels, to))?.label;
+        let a = crate::segments::find_segment(labels, "merge", from)?.label;
+        let b = crate::segments::find_segment(labels, "merge", to)?.label;
         map[a as usize] = b;
         report.merged += 1;
     }
@@ -357,7 +342,7 @@ mod tests {
         ops.merge.insert("st_peter".into(), "segment_1".into());
         let e = segment_ops(&l, &ops).unwrap_err().to_string();
         assert!(
-            e.contains("\"st_peter\"") && e.contains("segment_1, segment_2"),
+            e.contains("\"st_peter\"") && e.contains("\"segment_1\", \"segment_2\""),
             "{e}"
         );
     }

@@ -1,6 +1,8 @@
 //! Per-segment bookkeeping shared by the nodes that work segment by segment
 //! (albedo, inflate, primitives, light): a dense numbering of the labels so
-//! per-segment tables are plain `Vec`s indexed by a small integer.
+//! per-segment tables are plain `Vec`s indexed by a small integer, and
+//! [`find_segment`], the lookup of a segment a parameter names, with the one
+//! "unknown segment" error every node gives.
 //!
 //! Label maps from `load_labels` use labels 1..=K, but a [`Labels`] may hold
 //! any `u32`; a lookup table indexed by label works up to [`MAX_LUT_LABEL`],
@@ -10,7 +12,8 @@ use std::borrow::Cow;
 
 use rayon::prelude::*;
 
-use crate::value::Labels;
+use crate::node::{NodeError, param_error};
+use crate::value::{Labels, Segment};
 
 /// Largest label for which a direct lookup table (4 bytes per label value) is used.
 pub const MAX_LUT_LABEL: u32 = 1 << 24;
@@ -94,7 +97,26 @@ pub fn run_end(labels: &[u32], start: usize) -> usize {
     i
 }
 
-/// The names of all segments, for "unknown segment" errors.
+/// The segment `name` of `labels` (a name, or a label number such as "7"),
+/// given in parameter `param`; else the one "unknown segment" error every
+/// node gives, listing the first known names.
+pub fn find_segment<'a>(
+    labels: &'a Labels,
+    param: &str,
+    name: &str,
+) -> Result<&'a Segment, NodeError> {
+    labels.find(name).ok_or_else(|| {
+        param_error(
+            param,
+            format!(
+                "names segment \"{name}\", which is not in the labels; known segments: {}",
+                known_names(labels)
+            ),
+        )
+    })
+}
+
+/// The names of the first segments, for "unknown segment" errors.
 pub fn known_names(labels: &Labels) -> String {
     const MAX: usize = 20;
     let mut names: Vec<String> = labels
@@ -117,6 +139,22 @@ pub fn known_names(labels: &Labels) -> String {
 mod tests {
     use super::*;
     use crate::raster::Raster;
+
+    #[test]
+    fn an_unknown_segment_names_the_parameter_and_lists_a_few_known_ones() {
+        let many = Labels::from_raster(Raster::from_fn(30, 10, |x, y| (y * 30 + x) as u32 + 1));
+        assert_eq!(find_segment(&many, "p", "segment_7").unwrap().label, 7);
+        let e = find_segment(&many, "merge", "sky").unwrap_err().to_string();
+        assert!(e.contains("`merge`") && e.contains("\"sky\""), "{e}");
+        assert!(
+            e.contains("\"segment_20\"") && !e.contains("\"segment_21\""),
+            "{e}"
+        );
+        assert!(e.contains("(300 in all)"), "{e}");
+        let none = Labels::from_raster(Raster::from_vec(2, 1, vec![0, 0]).unwrap());
+        let e = find_segment(&none, "p", "sky").unwrap_err().to_string();
+        assert!(e.contains("none (the label map has no segments)"), "{e}");
+    }
 
     #[test]
     fn small_and_huge_labels_give_the_same_numbering() {

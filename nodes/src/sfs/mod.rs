@@ -892,15 +892,7 @@ pub fn jobs_from_params(
 ) -> Result<Vec<Job>, NodeError> {
     let mut shape: Vec<Option<Shape>> = vec![Some(Shape::Convex); labels.segments.len()];
     for (name, v) in segments_map {
-        let Some(seg) = labels.find(name) else {
-            return Err(param_error(
-                "segments",
-                format!(
-                    "names segment \"{name}\", which is not in the label map; known segments: {}",
-                    segments::known_names(labels)
-                ),
-            ));
-        };
+        let seg = segments::find_segment(labels, "segments", name)?;
         let i = labels
             .segments
             .iter()

@@ -541,7 +541,7 @@ fn resolve_filter(
         ));
     };
     for (name, v) in map {
-        let seg = crate::scene::find_segment(labels, "lines_in", name)?;
+        let seg = crate::segments::find_segment(labels, "lines_in", name)?;
         out.insert(seg.label, matches!(v, ParamValue::Bool(true)));
     }
     Ok(out)
