@@ -39,11 +39,11 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
     };
     let probe = reader()?;
     let probe_format = probe.format();
-    if probe_format.is_none() {
-        return Err(err(
-            "is not a PNG, JPEG or TIFF image (unrecognised header)".to_string(),
-        ));
-    }
+    check_format(
+        probe_format,
+        &[ImageFormat::Png, ImageFormat::Jpeg, ImageFormat::Tiff],
+    )
+    .map_err(err)?;
     let (w, h) = probe
         .into_dimensions()
         .map_err(|e| err(format!("has a corrupt or unsupported header ({e})")))?;
@@ -80,6 +80,37 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
         .decode()
         .map_err(|e| err(format!("cannot be decoded: {e}")))?;
     Ok(to_rgb(img))
+}
+
+/// Whether `format` (as guessed from a file's first bytes) is one of
+/// `accepted`; else the sentence saying what the file is and what is read.
+pub fn check_format(format: Option<ImageFormat>, accepted: &[ImageFormat]) -> Result<(), String> {
+    let names: Vec<String> = accepted.iter().map(|&f| format_name(f)).collect();
+    let list = match names.as_slice() {
+        [] => String::new(),
+        [one] => one.clone(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    };
+    match format {
+        Some(f) if accepted.contains(&f) => Ok(()),
+        Some(f) => Err(format!(
+            "is a {} image, which is not read here: save it as {list}",
+            format_name(f)
+        )),
+        None => Err(format!("is not a {list} image (unrecognised header)")),
+    }
+}
+
+/// The usual name of an image format ("PNG", "JPEG", "WebP").
+fn format_name(f: ImageFormat) -> String {
+    match f {
+        ImageFormat::Jpeg => "JPEG".to_string(),
+        ImageFormat::WebP => "WebP".to_string(),
+        other => other
+            .extensions_str()
+            .first()
+            .map_or_else(|| format!("{other:?}"), |e| e.to_uppercase()),
+    }
 }
 
 /// Decodes a JPEG of `size` (from its header) with zune-jpeg, the decoder
@@ -372,6 +403,28 @@ mod tests {
         };
         let e = decode_image(&file(photo_jpeg()), &limits).unwrap_err();
         assert!(e.to_string().contains("over the allocation limit"), "{e}");
+    }
+
+    #[test]
+    fn other_formats_are_named_and_refused() {
+        // Headers of formats this build does not decode.
+        let cases: [(&[u8], &str); 3] = [
+            (b"RIFF\x24\0\0\0WEBPVP8 ", "is a WebP image"),
+            (b"BM\x46\0\0\0\0\0\0\0\x36\0\0\0", "is a BMP image"),
+            (b"GIF89a\x04\0\x03\0\0\0\0", "is a GIF image"),
+        ];
+        for (bytes, needle) in cases {
+            let f = SourceFile {
+                path: PathBuf::from("scan.img"),
+                bytes: bytes.to_vec().into(),
+            };
+            let e = decode_image(&f, &Limits::default())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(needle), "{e}");
+            assert!(e.contains("save it as PNG, JPEG or TIFF"), "{e}");
+            assert!(e.contains("scan.img"), "{e}");
+        }
     }
 
     #[test]

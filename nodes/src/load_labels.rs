@@ -15,9 +15,10 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::sync::Arc;
 
-use image::{DynamicImage, ImageReader};
+use image::{DynamicImage, ImageFormat, ImageReader};
 
 use crate::check::same_size;
+use crate::load_image::check_format;
 use crate::node::{
     EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
     Role, SourceFile, param_error,
@@ -82,6 +83,15 @@ pub fn decode_labels(
     let reader = ImageReader::new(Cursor::new(&file.bytes[..]))
         .with_guessed_format()
         .map_err(|e| err(format!("cannot read the image header ({e})")))?;
+    if reader.format() == Some(ImageFormat::Jpeg) {
+        return Err(err(
+            "is a JPEG, which cannot hold a label image: its compression blurs the segments' \
+             edges into new colours, each of which would become a segment; save the label \
+             image as PNG or TIFF"
+                .to_string(),
+        ));
+    }
+    check_format(reader.format(), &[ImageFormat::Png, ImageFormat::Tiff]).map_err(err)?;
     let (w, h) = reader
         .into_dimensions()
         .map_err(|e| err(format!("is not a readable label image ({e})")))?;
@@ -269,6 +279,40 @@ mod tests {
             path: PathBuf::from("labels.png"),
             bytes: out.into_inner().into(),
         }
+    }
+
+    #[test]
+    fn a_jpeg_label_image_is_refused_with_the_reason() {
+        // Three flat colours; JPEG turns their edges into hundreds of colours.
+        let img = image::RgbImage::from_fn(60, 40, |x, y| match (x / 20, y / 20) {
+            (0, _) => image::Rgb([255, 0, 0]),
+            (1, 0) => image::Rgb([0, 0, 255]),
+            _ => image::Rgb([0, 255, 0]),
+        });
+        let mut out = Cursor::new(Vec::new());
+        DynamicImage::ImageRgb8(img)
+            .write_to(&mut out, image::ImageFormat::Jpeg)
+            .unwrap();
+        let f = SourceFile {
+            path: PathBuf::from("segments.jpg"),
+            bytes: out.into_inner().into(),
+        };
+        let e = decode_labels(&f, "", &Limits::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("segments.jpg") && e.contains("is a JPEG"), "{e}");
+        assert!(e.contains("save the label image as PNG or TIFF"), "{e}");
+        let webp = SourceFile {
+            path: PathBuf::from("segments.webp"),
+            bytes: b"RIFF\x24\0\0\0WEBPVP8 ".to_vec().into(),
+        };
+        let e = decode_labels(&webp, "", &Limits::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("is a WebP image") && e.contains("save it as PNG or TIFF"),
+            "{e}"
+        );
     }
 
     #[test]
