@@ -25,7 +25,7 @@ use crate::node::{
 };
 use crate::raster::Raster;
 use crate::resample::{downsample_nearest, scaled_size};
-use crate::value::{Labels, PortType, Segment, Stat, Value};
+use crate::value::{Labels, PortType, Segment, Stat, Value, WARNING_STAT};
 
 /// Largest number of distinct segments accepted (a photo passed by mistake
 /// would have hundreds of thousands of colours).
@@ -68,6 +68,48 @@ fn parse_unlabelled(text: &str, gray: bool, sixteen: bool) -> Result<Option<Key>
             "\"{t}\" is not a gray value in [0, {max}] or a colour #rrggbb"
         )),
     }
+}
+
+/// The segments none of whose pixels has all four neighbours in the same
+/// segment: strips one or two pixels wide, as the blended colours along the
+/// edges of an anti-aliased or resampled label image are. Their count and
+/// the first few names.
+pub fn strip_segments(labels: &Labels) -> (usize, Vec<String>) {
+    let (w, h) = labels.raster.size();
+    let r = labels.raster.data();
+    let mut interior = vec![false; labels.max_label() as usize + 1];
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            let i = y * w + x;
+            let l = r[i];
+            if r[i - 1] == l && r[i + 1] == l && r[i - w] == l && r[i + w] == l {
+                interior[l as usize] = true;
+            }
+        }
+    }
+    let strips: Vec<&Segment> = labels
+        .segments
+        .iter()
+        .filter(|s| !interior[s.label as usize])
+        .collect();
+    let names = strips.iter().take(3).map(|s| s.name.clone()).collect();
+    (strips.len(), names)
+}
+
+/// The warning for a label image with many strip segments (at least 5, and
+/// a tenth of all): most likely anti-aliased or resampled.
+fn strips_warning(labels: &Labels) -> Option<String> {
+    let (k, names) = strip_segments(labels);
+    let n = labels.segments.len();
+    (k >= 5 && 10 * k >= n).then(|| {
+        format!(
+            "{k} of the {n} segments (e.g. {}) are strips one or two pixels wide, as the \
+             blended colours along the edges of an anti-aliased or resampled label image \
+             are: draw the label image with hard edges, or give such pieces to their \
+             neighbours with segment_ops' remove_specks_frac",
+            names.join(", ")
+        )
+    })
 }
 
 /// Decodes a label image into labels; `unlabelled` as for the parameter.
@@ -258,12 +300,20 @@ impl Node for LoadLabels {
             params.text("unlabelled")?,
             &ctx.limits,
         )?;
+        // At full resolution, before the preview's nearest-neighbour shrink
+        // makes small segments thin.
+        let warning = strips_warning(&labels);
         let labels = scale_labels(labels, ctx.scale);
         if let Some(like) = inputs.rgb_opt("like")? {
             same_size("labels", labels.raster.size(), "like", like.size())?;
         }
         let n = labels.segments.len() as i64;
-        Ok(Outputs::new(vec![Value::Labels(Arc::new(labels))]).with_stat("segments", Stat::Int(n)))
+        let out =
+            Outputs::new(vec![Value::Labels(Arc::new(labels))]).with_stat("segments", Stat::Int(n));
+        Ok(match warning {
+            Some(w) => out.with_stat(WARNING_STAT, Stat::Text(w)),
+            None => out,
+        })
     }
 }
 
@@ -312,6 +362,41 @@ mod tests {
         assert!(
             e.contains("is a WebP image") && e.contains("save it as PNG or TIFF"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn an_anti_aliased_label_image_is_flagged_and_a_clean_one_is_not() {
+        // Two flat regions split by a diagonal; the anti-aliased copy blends
+        // the pixels the edge crosses into colours of their own.
+        let make = |aa: bool| {
+            image::RgbImage::from_fn(64, 48, |x, y| {
+                let d = x as f32 - 1.3 * y as f32;
+                let t = if aa {
+                    (d / 1.5 + 0.5).clamp(0.0, 1.0)
+                } else {
+                    f32::from(d > 0.0)
+                };
+                let v = (255.0 * t).round() as u8;
+                image::Rgb([v, 0, 255 - v])
+            })
+        };
+        let clean = decode_labels(&file_of(make(false).into()), "", &Limits::default()).unwrap();
+        assert_eq!(clean.segments.len(), 2);
+        assert_eq!(strip_segments(&clean).0, 0);
+        assert!(strips_warning(&clean).is_none());
+        let aa = decode_labels(&file_of(make(true).into()), "", &Limits::default()).unwrap();
+        let (k, names) = strip_segments(&aa);
+        assert!(
+            aa.segments.len() > 7 && k >= aa.segments.len() - 2,
+            "{k} of {}",
+            aa.segments.len()
+        );
+        assert_eq!(names.len(), 3);
+        let w = strips_warning(&aa).unwrap();
+        assert!(
+            w.contains("anti-aliased") && w.contains("remove_specks_frac"),
+            "{w}"
         );
     }
 
