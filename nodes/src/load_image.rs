@@ -13,7 +13,8 @@
 use std::io::Cursor;
 use std::sync::Arc;
 
-use image::{DynamicImage, ImageFormat, ImageReader};
+use image::metadata::Orientation;
+use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 use zune_core::bytestream::ZCursor;
 use zune_core::colorspace::ColorSpace;
 use zune_core::options::DecoderOptions;
@@ -24,10 +25,25 @@ use crate::node::{
 };
 use crate::raster::Raster;
 use crate::resample::{downsample_box, scaled_size};
-use crate::value::{PortType, RgbImage, Stat, Value};
+use crate::value::{PortType, RgbImage, Stat, Value, WARNING_STAT};
 
-/// Decodes `file` under `limits`.
+/// Decodes `file` under `limits`, turned upright by its EXIF orientation.
 pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, NodeError> {
+    decode(file, limits).map(|d| d.image)
+}
+
+/// A decoded painting and what the node reports about the file.
+pub struct Decoded {
+    /// The pixels, upright.
+    pub image: RgbImage,
+    /// The EXIF orientation that was applied.
+    pub orientation: Orientation,
+    /// Share of the pixels with an alpha below 1 (0 without alpha).
+    pub transparent: f64,
+}
+
+/// [`decode_image`] with the orientation applied and the transparency found.
+pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> {
     let err = |message: String| NodeError::File {
         path: file.path.clone(),
         message,
@@ -58,7 +74,11 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
     if pixels == 0 {
         return Err(err("has no pixels".to_string()));
     }
-    if probe_format == Some(ImageFormat::Jpeg) {
+    // A camera's photograph may be stored on its side with an EXIF tag
+    // saying how to turn it; every viewer (and the editor an SVG is drawn
+    // in) shows it turned, so the painting is turned the same way.
+    let orientation = exif_orientation(&file.bytes);
+    let (image, transparent) = if probe_format == Some(ImageFormat::Jpeg) {
         // The decoder's output buffer, 3 bytes per pixel, is its largest.
         if pixels * 3 > limits.max_alloc_bytes {
             return Err(err(format!(
@@ -67,19 +87,95 @@ pub fn decode_image(file: &SourceFile, limits: &Limits) -> Result<RgbImage, Node
                 limits.max_alloc_bytes as f64 / 1e9
             )));
         }
-        return decode_jpeg_strict(&file.bytes, (w, h))
-            .map_err(|e| err(format!("cannot be decoded: {e}")));
+        let img = decode_jpeg_strict(&file.bytes, (w, h))
+            .map_err(|e| err(format!("cannot be decoded: {e}")))?;
+        (img, 0.0)
+    } else {
+        let mut reader = reader()?;
+        let mut l = image::Limits::default();
+        l.max_image_width = Some(w);
+        l.max_image_height = Some(h);
+        l.max_alloc = Some(limits.max_alloc_bytes);
+        reader.limits(l);
+        let img = reader
+            .decode()
+            .map_err(|e| err(format!("cannot be decoded: {e}")))?;
+        let transparent = transparent_share(&img);
+        (to_rgb(img), transparent)
+    };
+    Ok(Decoded {
+        image: orient(image, orientation),
+        orientation,
+        transparent,
+    })
+}
+
+/// The EXIF orientation of an image file (none when it has no or a damaged
+/// EXIF block: the file is then used as stored, as most viewers do).
+pub fn exif_orientation(bytes: &[u8]) -> Orientation {
+    ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .ok()
+        .and_then(|r| r.into_decoder().ok())
+        .and_then(|mut d| d.orientation().ok())
+        .unwrap_or(Orientation::NoTransforms)
+}
+
+/// Share of the pixels of `img` whose alpha is below full (0 without alpha).
+fn transparent_share(img: &DynamicImage) -> f64 {
+    if !img.color().has_alpha() {
+        return 0.0;
     }
-    let mut reader = reader()?;
-    let mut l = image::Limits::default();
-    l.max_image_width = Some(w);
-    l.max_image_height = Some(h);
-    l.max_alloc = Some(limits.max_alloc_bytes);
-    reader.limits(l);
-    let img = reader
-        .decode()
-        .map_err(|e| err(format!("cannot be decoded: {e}")))?;
-    Ok(to_rgb(img))
+    let n = u64::from(img.width()) * u64::from(img.height());
+    let below = match img {
+        DynamicImage::ImageLumaA8(b) => b.pixels().filter(|p| p.0[1] < u8::MAX).count(),
+        DynamicImage::ImageRgba8(b) => b.pixels().filter(|p| p.0[3] < u8::MAX).count(),
+        DynamicImage::ImageLumaA16(b) => b.pixels().filter(|p| p.0[1] < u16::MAX).count(),
+        DynamicImage::ImageRgba16(b) => b.pixels().filter(|p| p.0[3] < u16::MAX).count(),
+        DynamicImage::ImageRgba32F(b) => b.pixels().filter(|p| p.0[3] < 1.0).count(),
+        _ => 0,
+    };
+    below as f64 / n.max(1) as f64
+}
+
+/// `r` turned as `o` says (EXIF: rotations clockwise, flips after them).
+pub fn orient_raster<P: Copy>(r: Raster<P>, o: Orientation) -> Raster<P> {
+    use Orientation as O;
+    let (w, h) = r.size();
+    let src = |x: usize, y: usize| *r.at(x, y);
+    match o {
+        O::NoTransforms => r,
+        O::Rotate90 => Raster::from_fn(h, w, |x, y| src(y, h - 1 - x)),
+        O::Rotate180 => Raster::from_fn(w, h, |x, y| src(w - 1 - x, h - 1 - y)),
+        O::Rotate270 => Raster::from_fn(h, w, |x, y| src(w - 1 - y, x)),
+        O::FlipHorizontal => Raster::from_fn(w, h, |x, y| src(w - 1 - x, y)),
+        O::FlipVertical => Raster::from_fn(w, h, |x, y| src(x, h - 1 - y)),
+        O::Rotate90FlipH => Raster::from_fn(h, w, |x, y| src(y, x)),
+        O::Rotate270FlipH => Raster::from_fn(h, w, |x, y| src(w - 1 - y, h - 1 - x)),
+    }
+}
+
+fn orient(img: RgbImage, o: Orientation) -> RgbImage {
+    match img {
+        RgbImage::Srgb8(r) => RgbImage::Srgb8(orient_raster(r, o)),
+        RgbImage::Srgb16(r) => RgbImage::Srgb16(orient_raster(r, o)),
+        RgbImage::Linear(r) => RgbImage::Linear(orient_raster(r, o)),
+    }
+}
+
+/// How an orientation turned the picture, for people.
+fn orientation_text(o: Orientation) -> &'static str {
+    use Orientation as O;
+    match o {
+        O::NoTransforms => "as stored",
+        O::Rotate90 => "turned 90° clockwise (EXIF orientation 6)",
+        O::Rotate180 => "turned 180° (EXIF orientation 3)",
+        O::Rotate270 => "turned 90° counter-clockwise (EXIF orientation 8)",
+        O::FlipHorizontal => "mirrored left to right (EXIF orientation 2)",
+        O::FlipVertical => "mirrored top to bottom (EXIF orientation 4)",
+        O::Rotate90FlipH => "turned 90° clockwise and mirrored (EXIF orientation 5)",
+        O::Rotate270FlipH => "turned 90° counter-clockwise and mirrored (EXIF orientation 7)",
+    }
 }
 
 /// Whether `format` (as guessed from a file's first bytes) is one of
@@ -250,7 +346,11 @@ impl Node for LoadImage {
         ctx: &EvalCtx<'_>,
     ) -> Result<Outputs, NodeError> {
         let file = params.file("path")?;
-        let img = decode_image(file, &ctx.limits)?;
+        let Decoded {
+            image: img,
+            orientation,
+            transparent,
+        } = decode(file, &ctx.limits)?;
         let (w, h) = img.size();
         let depth = match img {
             RgbImage::Srgb8(_) => 8,
@@ -260,10 +360,26 @@ impl Node for LoadImage {
         ctx.progress(0.8)?;
         let img = scale_rgb(img, ctx.scale);
         let (sw, sh) = img.size();
-        Ok(Outputs::new(vec![Value::Rgb(Arc::new(img))])
+        let mut out = Outputs::new(vec![Value::Rgb(Arc::new(img))])
             .with_stat("source_size", Stat::Text(format!("{w}x{h}")))
             .with_stat("size", Stat::Text(format!("{sw}x{sh}")))
-            .with_stat("bits_per_channel", Stat::Int(depth)))
+            .with_stat("bits_per_channel", Stat::Int(depth))
+            .with_stat(
+                "orientation",
+                Stat::Text(orientation_text(orientation).to_string()),
+            );
+        if transparent > 0.0 {
+            out = out.with_stat(
+                WARNING_STAT,
+                Stat::Text(format!(
+                    "{:.1} % of the pixels are transparent; their colours, hidden under the \
+                     transparency, are used as they are: flatten the image onto the intended \
+                     background first",
+                    100.0 * transparent
+                )),
+            );
+        }
+        Ok(out)
     }
 }
 
@@ -403,6 +519,55 @@ mod tests {
         };
         let e = decode_image(&file(photo_jpeg()), &limits).unwrap_err();
         assert!(e.to_string().contains("over the allocation limit"), "{e}");
+    }
+
+    #[test]
+    fn every_exif_orientation_is_applied_as_the_image_crate_does() {
+        let src =
+            image::RgbImage::from_fn(5, 3, |x, y| image::Rgb([x as u8 * 40, y as u8 * 90, 7]));
+        for o in 1..=8u8 {
+            let f = SourceFile {
+                path: PathBuf::from("photo.png"),
+                bytes: crate::testing::png_with_orientation(&src, o).into(),
+            };
+            let d = decode(&f, &Limits::default()).unwrap();
+            let want = Orientation::from_exif(o).unwrap();
+            assert_eq!(d.orientation, want, "orientation {o}");
+            let mut expected = DynamicImage::ImageRgb8(src.clone());
+            expected.apply_orientation(want);
+            let expected = expected.into_rgb8();
+            let RgbImage::Srgb8(got) = d.image else {
+                panic!("8-bit RGB expected")
+            };
+            assert_eq!(
+                got.size(),
+                (expected.width() as usize, expected.height() as usize),
+                "orientation {o}"
+            );
+            let px: Vec<[u8; 3]> = expected.pixels().map(|p| p.0).collect();
+            assert_eq!(got.data(), &px[..], "orientation {o}");
+        }
+    }
+
+    #[test]
+    fn transparency_is_measured_for_the_warning() {
+        let img = image::RgbaImage::from_fn(4, 2, |x, _| {
+            image::Rgba([9, 9, 9, if x == 0 { 0 } else { 255 }])
+        });
+        let mut out = Cursor::new(Vec::new());
+        DynamicImage::ImageRgba8(img)
+            .write_to(&mut out, ImageFormat::Png)
+            .unwrap();
+        let f = SourceFile {
+            path: PathBuf::from("cutout.png"),
+            bytes: out.into_inner().into(),
+        };
+        assert_eq!(decode(&f, &Limits::default()).unwrap().transparent, 0.25);
+        let opaque = file(png_rgb8(3, 3));
+        assert_eq!(
+            decode(&opaque, &Limits::default()).unwrap().transparent,
+            0.0
+        );
     }
 
     #[test]

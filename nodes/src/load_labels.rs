@@ -18,7 +18,7 @@ use std::sync::Arc;
 use image::{DynamicImage, ImageFormat, ImageReader};
 
 use crate::check::same_size;
-use crate::load_image::check_format;
+use crate::load_image::{check_format, exif_orientation, orient_raster};
 use crate::node::{
     EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
     Role, SourceFile, param_error,
@@ -134,6 +134,7 @@ pub fn decode_labels(
         ));
     }
     check_format(reader.format(), &[ImageFormat::Png, ImageFormat::Tiff]).map_err(err)?;
+    let orientation = exif_orientation(&file.bytes);
     let (w, h) = reader
         .into_dimensions()
         .map_err(|e| err(format!("is not a readable label image ({e})")))?;
@@ -211,6 +212,9 @@ pub fn decode_labels(
         .map(|k| distinct.get(k).copied().unwrap_or(0))
         .collect();
     let raster = Raster::from_vec(w, h, data).expect("one label per pixel");
+    // Turned like the painting (`load_image`), so a label image that kept a
+    // photograph's EXIF orientation still lies over it.
+    let raster = orient_raster(raster, orientation);
     Ok(Labels { raster, segments })
 }
 
@@ -363,6 +367,23 @@ mod tests {
             e.contains("is a WebP image") && e.contains("save it as PNG or TIFF"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_label_image_is_turned_by_its_exif_orientation_like_the_painting() {
+        let colours = [[255, 0, 0], [0, 255, 0], [0, 0, 255]];
+        let img = image::RgbImage::from_fn(3, 2, |x, y| image::Rgb(colours[(x + y) as usize % 3]));
+        let f = SourceFile {
+            path: PathBuf::from("labels.png"),
+            bytes: crate::testing::png_with_orientation(&img, 6).into(),
+        };
+        let l = decode_labels(&f, "", &Limits::default()).unwrap();
+        let upright = decode_labels(&file_of(img.into()), "", &Limits::default()).unwrap();
+        assert_eq!(l.raster.size(), (2, 3));
+        // Turned 90° clockwise: the stored bottom-left pixel is now top-left.
+        assert_eq!(*l.raster.at(0, 0), *upright.raster.at(0, 1));
+        assert_eq!(*l.raster.at(1, 0), *upright.raster.at(0, 0));
+        assert_eq!(*l.raster.at(1, 2), *upright.raster.at(2, 0));
     }
 
     #[test]

@@ -114,6 +114,26 @@ pub fn tiny_file(kind: &str) -> SourceFile {
     }
 }
 
+/// A PNG of `img` carrying EXIF orientation `o` (1–8) in an eXIf chunk.
+pub fn png_with_orientation(img: &image::RgbImage, o: u8) -> Vec<u8> {
+    use image::ImageEncoder;
+    // A big-endian TIFF header and one IFD entry: tag 0x0112, SHORT, count 1.
+    let mut exif = b"MM\x00\x2a\x00\x00\x00\x08\x00\x01\x01\x12\x00\x03".to_vec();
+    exif.extend_from_slice(&[0, 0, 0, 1, 0, o, 0, 0, 0, 0, 0, 0]);
+    let mut out = Vec::new();
+    let mut enc = image::codecs::png::PngEncoder::new(&mut out);
+    enc.set_exif_metadata(exif)
+        .expect("the PNG encoder writes eXIf");
+    enc.write_image(
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::Rgb8,
+    )
+    .expect("encoding to memory");
+    out
+}
+
 /// Evaluates `node` on `inputs` (one per input port, `None` where an optional
 /// one is unconnected) with its default parameters overridden by `params`
 /// (not checked: a test may pass a value the node must refuse), at preview
