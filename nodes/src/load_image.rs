@@ -40,6 +40,8 @@ pub struct Decoded {
     pub orientation: Orientation,
     /// Share of the pixels with an alpha below 1 (0 without alpha).
     pub transparent: f64,
+    /// The description of the embedded ICC colour profile, if any.
+    pub profile: Option<String>,
 }
 
 /// [`decode_image`] with the orientation applied and the transparency found.
@@ -77,7 +79,7 @@ pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> 
     // A camera's photograph may be stored on its side with an EXIF tag
     // saying how to turn it; every viewer (and the editor an SVG is drawn
     // in) shows it turned, so the painting is turned the same way.
-    let orientation = exif_orientation(&file.bytes);
+    let (orientation, icc) = metadata(&file.bytes);
     let (image, transparent) = if probe_format == Some(ImageFormat::Jpeg) {
         // The decoder's output buffer, 3 bytes per pixel, is its largest.
         if pixels * 3 > limits.max_alloc_bytes {
@@ -107,18 +109,68 @@ pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> 
         image: orient(image, orientation),
         orientation,
         transparent,
+        profile: icc.map(|p| icc_description(&p).unwrap_or_else(|| "unnamed".to_string())),
     })
 }
 
 /// The EXIF orientation of an image file (none when it has no or a damaged
 /// EXIF block: the file is then used as stored, as most viewers do).
 pub fn exif_orientation(bytes: &[u8]) -> Orientation {
-    ImageReader::new(Cursor::new(bytes))
+    metadata(bytes).0
+}
+
+/// The EXIF orientation and the embedded ICC colour profile of a file
+/// (each absent when missing or unreadable).
+fn metadata(bytes: &[u8]) -> (Orientation, Option<Vec<u8>>) {
+    let Some(mut d) = ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
         .ok()
         .and_then(|r| r.into_decoder().ok())
-        .and_then(|mut d| d.orientation().ok())
-        .unwrap_or(Orientation::NoTransforms)
+    else {
+        return (Orientation::NoTransforms, None);
+    };
+    let o = d.orientation().unwrap_or(Orientation::NoTransforms);
+    (o, d.icc_profile().ok().flatten())
+}
+
+/// The description of an ICC profile (its `desc` tag: ICC v2 text or v4
+/// multi-localised Unicode, first record), if it can be read.
+pub fn icc_description(icc: &[u8]) -> Option<String> {
+    let be32 = |at: usize| -> Option<usize> {
+        Some(u32::from_be_bytes(icc.get(at..at + 4)?.try_into().ok()?) as usize)
+    };
+    let count = be32(128)?.min(1000);
+    let (off, size) = (0..count).find_map(|i| {
+        let e = 132 + 12 * i;
+        (icc.get(e..e + 4)? == b"desc").then(|| Some((be32(e + 4)?, be32(e + 8)?)))?
+    })?;
+    let tag = icc.get(off..off.checked_add(size)?)?;
+    let text = match tag.get(0..4)? {
+        b"desc" => {
+            let n = u32::from_be_bytes(tag.get(8..12)?.try_into().ok()?) as usize;
+            let raw = tag.get(12..12 + n.min(tag.len().saturating_sub(12)))?;
+            String::from_utf8_lossy(raw.split(|&b| b == 0).next()?).into_owned()
+        }
+        b"mluc" => {
+            let len = u32::from_be_bytes(tag.get(20..24)?.try_into().ok()?) as usize;
+            let at = u32::from_be_bytes(tag.get(24..28)?.try_into().ok()?) as usize;
+            let units: Vec<u16> = tag
+                .get(at..at.checked_add(len)?)?
+                .chunks_exact(2)
+                .map(|c| u16::from_be_bytes([c[0], c[1]]))
+                .collect();
+            String::from_utf16_lossy(&units)
+        }
+        _ => return None,
+    };
+    let text = text.trim().to_string();
+    (!text.is_empty()).then_some(text)
+}
+
+/// Whether a profile description names sRGB (the colours rilievo assumes).
+fn is_srgb(description: &str) -> bool {
+    let d = description.to_ascii_lowercase();
+    d.contains("srgb") || d.contains("61966-2")
 }
 
 /// Share of the pixels of `img` whose alpha is below full (0 without alpha).
@@ -350,6 +402,7 @@ impl Node for LoadImage {
             image: img,
             orientation,
             transparent,
+            profile,
         } = decode(file, &ctx.limits)?;
         let (w, h) = img.size();
         let depth = match img {
@@ -368,16 +421,27 @@ impl Node for LoadImage {
                 "orientation",
                 Stat::Text(orientation_text(orientation).to_string()),
             );
+        let mut warnings = Vec::new();
         if transparent > 0.0 {
-            out = out.with_stat(
-                WARNING_STAT,
-                Stat::Text(format!(
-                    "{:.1} % of the pixels are transparent; their colours, hidden under the \
-                     transparency, are used as they are: flatten the image onto the intended \
-                     background first",
-                    100.0 * transparent
-                )),
-            );
+            warnings.push(format!(
+                "{:.1} % of the pixels are transparent; their colours, hidden under the \
+                 transparency, are used as they are: flatten the image onto the intended \
+                 background first",
+                100.0 * transparent
+            ));
+        }
+        if let Some(p) = &profile {
+            out = out.with_stat("colour_profile", Stat::Text(p.clone()));
+            if !is_srgb(p) {
+                warnings.push(format!(
+                    "the image carries the colour profile \"{p}\", but its values are read \
+                     as sRGB, so its lightness is somewhat off (most in saturated colours): \
+                     convert the image to sRGB first"
+                ));
+            }
+        }
+        if !warnings.is_empty() {
+            out = out.with_stat(WARNING_STAT, Stat::Text(warnings.join("; ")));
         }
         Ok(out)
     }
@@ -547,6 +611,55 @@ mod tests {
             let px: Vec<[u8; 3]> = expected.pixels().map(|p| p.0).collect();
             assert_eq!(got.data(), &px[..], "orientation {o}");
         }
+    }
+
+    /// A minimal ICC profile whose only tag is `desc` of type `ty`.
+    fn icc_with(ty: &[u8; 4], text: &str) -> Vec<u8> {
+        let mut tag = ty.to_vec();
+        tag.extend_from_slice(&[0; 4]);
+        if ty == b"desc" {
+            tag.extend_from_slice(&(text.len() as u32 + 1).to_be_bytes());
+            tag.extend_from_slice(text.as_bytes());
+            tag.push(0);
+        } else {
+            let utf16: Vec<u8> = text.encode_utf16().flat_map(u16::to_be_bytes).collect();
+            for v in [1u32, 12] {
+                tag.extend_from_slice(&v.to_be_bytes());
+            }
+            tag.extend_from_slice(b"enUS");
+            tag.extend_from_slice(&(utf16.len() as u32).to_be_bytes());
+            tag.extend_from_slice(&28u32.to_be_bytes());
+            tag.extend_from_slice(&utf16);
+        }
+        let mut icc = vec![0u8; 128];
+        icc.extend_from_slice(&1u32.to_be_bytes());
+        icc.extend_from_slice(b"desc");
+        icc.extend_from_slice(&144u32.to_be_bytes());
+        icc.extend_from_slice(&(tag.len() as u32).to_be_bytes());
+        icc.extend_from_slice(&tag);
+        icc
+    }
+
+    #[test]
+    fn icc_profile_descriptions_are_read_and_srgb_is_recognised() {
+        let v2 = icc_with(b"desc", "Adobe RGB (1998)");
+        assert_eq!(icc_description(&v2).as_deref(), Some("Adobe RGB (1998)"));
+        let v4 = icc_with(b"mluc", "sRGB IEC61966-2.1");
+        assert_eq!(icc_description(&v4).as_deref(), Some("sRGB IEC61966-2.1"));
+        assert!(is_srgb("sRGB IEC61966-2.1") && !is_srgb("Adobe RGB (1998)"));
+        assert!(is_srgb("IEC 61966-2-1 Default RGB colour space"));
+        assert_eq!(icc_description(&v2[..140]), None);
+        assert_eq!(icc_description(b"short"), None);
+        // Carried by a PNG, it reaches the node's decode.
+        use image::ImageEncoder;
+        let img = image::RgbImage::from_pixel(3, 2, image::Rgb([200, 30, 30]));
+        let mut out = Vec::new();
+        let mut enc = image::codecs::png::PngEncoder::new(&mut out);
+        enc.set_icc_profile(v2).unwrap();
+        enc.write_image(img.as_raw(), 3, 2, image::ExtendedColorType::Rgb8)
+            .unwrap();
+        let d = decode(&file(out), &Limits::default()).unwrap();
+        assert_eq!(d.profile.as_deref(), Some("Adobe RGB (1998)"));
     }
 
     #[test]
