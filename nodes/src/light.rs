@@ -308,6 +308,16 @@ impl Node for Light {
         let labels = inputs.labels_opt("labels")?.ok_or_else(|| need("labels"))?;
         crate::check::same_size("labels", labels.raster.size(), "gray", gray.size())?;
         let region = params.text("region")?;
+        if region.trim().is_empty() {
+            return Err(param_error(
+                "region",
+                format!(
+                    "is empty, and estimate mode needs the segment that is a lit sphere (its \
+                     name or label); known segments: {}",
+                    segments::known_names(labels)
+                ),
+            ));
+        }
         let seg = segments::find_segment(labels, "region", region)?;
         let est = estimate_light(gray, labels, seg.label)
             .map_err(|m| param_error("region", format!("\"{}\" {m}", seg.name)))?;
@@ -465,6 +475,19 @@ mod tests {
         );
         let msg = err.unwrap_err().to_string();
         assert!(msg.contains("ball") && msg.contains("segment_2"), "{msg}");
+        let err = run(
+            [
+                text("estimate"),
+                ParamValue::Vec3([0.0, 0.0, 1.0]),
+                text(" "),
+            ],
+            inputs.clone(),
+        );
+        let msg = err.unwrap_err().to_string();
+        assert!(
+            msg.contains("`region` is empty") && msg.contains("segment_2"),
+            "{msg}"
+        );
         let out = run(
             [
                 text("estimate"),
