@@ -62,9 +62,18 @@ pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> 
         &[ImageFormat::Png, ImageFormat::Jpeg, ImageFormat::Tiff],
     )
     .map_err(err)?;
-    let (w, h) = probe
-        .into_dimensions()
+    // The header's decoder gives the size, the orientation and the profile.
+    let mut header = probe
+        .into_decoder()
         .map_err(|e| err(format!("has a corrupt or unsupported header ({e})")))?;
+    let (w, h) = header.dimensions();
+    // A camera's photograph may be stored on its side with an EXIF tag
+    // saying how to turn it; every viewer (and the editor an SVG is drawn
+    // in) shows it turned, so the painting is turned the same way. A damaged
+    // EXIF block is ignored, as most viewers do.
+    let orientation = header.orientation().unwrap_or(Orientation::NoTransforms);
+    let icc = header.icc_profile().ok().flatten();
+    drop(header);
     let pixels = u64::from(w) * u64::from(h);
     if pixels > limits.max_pixels {
         return Err(err(format!(
@@ -76,10 +85,6 @@ pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> 
     if pixels == 0 {
         return Err(err("has no pixels".to_string()));
     }
-    // A camera's photograph may be stored on its side with an EXIF tag
-    // saying how to turn it; every viewer (and the editor an SVG is drawn
-    // in) shows it turned, so the painting is turned the same way.
-    let (orientation, icc) = metadata(&file.bytes);
     let (image, transparent) = if probe_format == Some(ImageFormat::Jpeg) {
         // The decoder's output buffer, 3 bytes per pixel, is its largest.
         if pixels * 3 > limits.max_alloc_bytes {
@@ -113,47 +118,27 @@ pub fn decode(file: &SourceFile, limits: &Limits) -> Result<Decoded, NodeError> 
     })
 }
 
-/// The EXIF orientation of an image file (none when it has no or a damaged
-/// EXIF block: the file is then used as stored, as most viewers do).
-pub fn exif_orientation(bytes: &[u8]) -> Orientation {
-    metadata(bytes).0
-}
-
-/// The EXIF orientation and the embedded ICC colour profile of a file
-/// (each absent when missing or unreadable).
-fn metadata(bytes: &[u8]) -> (Orientation, Option<Vec<u8>>) {
-    let Some(mut d) = ImageReader::new(Cursor::new(bytes))
-        .with_guessed_format()
-        .ok()
-        .and_then(|r| r.into_decoder().ok())
-    else {
-        return (Orientation::NoTransforms, None);
-    };
-    let o = d.orientation().unwrap_or(Orientation::NoTransforms);
-    (o, d.icc_profile().ok().flatten())
-}
-
 /// The description of an ICC profile (its `desc` tag: ICC v2 text or v4
 /// multi-localised Unicode, first record), if it can be read.
 pub fn icc_description(icc: &[u8]) -> Option<String> {
-    let be32 = |at: usize| -> Option<usize> {
-        Some(u32::from_be_bytes(icc.get(at..at + 4)?.try_into().ok()?) as usize)
-    };
-    let count = be32(128)?.min(1000);
+    // A big-endian u32 of `b` at `at`.
+    fn be32(b: &[u8], at: usize) -> Option<usize> {
+        Some(u32::from_be_bytes(b.get(at..at.checked_add(4)?)?.try_into().ok()?) as usize)
+    }
+    let count = be32(icc, 128)?.min(1000);
     let (off, size) = (0..count).find_map(|i| {
         let e = 132 + 12 * i;
-        (icc.get(e..e + 4)? == b"desc").then(|| Some((be32(e + 4)?, be32(e + 8)?)))?
+        (icc.get(e..e + 4)? == b"desc").then(|| Some((be32(icc, e + 4)?, be32(icc, e + 8)?)))?
     })?;
     let tag = icc.get(off..off.checked_add(size)?)?;
     let text = match tag.get(0..4)? {
         b"desc" => {
-            let n = u32::from_be_bytes(tag.get(8..12)?.try_into().ok()?) as usize;
+            let n = be32(tag, 8)?;
             let raw = tag.get(12..12 + n.min(tag.len().saturating_sub(12)))?;
             String::from_utf8_lossy(raw.split(|&b| b == 0).next()?).into_owned()
         }
         b"mluc" => {
-            let len = u32::from_be_bytes(tag.get(20..24)?.try_into().ok()?) as usize;
-            let at = u32::from_be_bytes(tag.get(24..28)?.try_into().ok()?) as usize;
+            let (len, at) = (be32(tag, 20)?, be32(tag, 24)?);
             let units: Vec<u16> = tag
                 .get(at..at.checked_add(len)?)?
                 .chunks_exact(2)

@@ -15,10 +15,11 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::sync::Arc;
 
-use image::{DynamicImage, ImageFormat, ImageReader};
+use image::metadata::Orientation;
+use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 
 use crate::check::same_size;
-use crate::load_image::{check_format, exif_orientation, orient_raster};
+use crate::load_image::{check_format, orient_raster};
 use crate::node::{
     EvalCtx, Inputs, Limits, Node, NodeError, Outputs, ParamKind, ParamSpec, Params, PortSpec,
     Role, SourceFile, param_error,
@@ -134,10 +135,12 @@ pub fn decode_labels(
         ));
     }
     check_format(reader.format(), &[ImageFormat::Png, ImageFormat::Tiff]).map_err(err)?;
-    let orientation = exif_orientation(&file.bytes);
-    let (w, h) = reader
-        .into_dimensions()
+    let mut header = reader
+        .into_decoder()
         .map_err(|e| err(format!("is not a readable label image ({e})")))?;
+    let (w, h) = header.dimensions();
+    let orientation = header.orientation().unwrap_or(Orientation::NoTransforms);
+    drop(header);
     if u64::from(w) * u64::from(h) > limits.max_pixels {
         return Err(err(format!(
             "is {w}x{h}, over the pixel limit of {:.1} MP",

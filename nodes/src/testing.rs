@@ -145,6 +145,18 @@ pub fn eval_with(
     scale: f64,
     cancel: &CancelToken,
 ) -> Result<Outputs, NodeError> {
+    eval_with_files(node, inputs, params, &BTreeMap::new(), scale, cancel)
+}
+
+/// [`eval_with`] with the files the node's path parameters read.
+fn eval_with_files(
+    node: &dyn Node,
+    inputs: &[Option<Value>],
+    params: &[(&str, ParamValue)],
+    files: &BTreeMap<String, SourceFile>,
+    scale: f64,
+    cancel: &CancelToken,
+) -> Result<Outputs, NodeError> {
     let values: Vec<ParamValue> = node
         .params()
         .iter()
@@ -155,11 +167,10 @@ pub fn eval_with(
                 .map_or_else(|| p.kind.default_value(), |(_, v)| v.clone())
         })
         .collect();
-    let files = BTreeMap::new();
     let ctx = EvalCtx::new(scale, Limits::default(), cancel, &|_| {});
     node.eval(
         &Inputs::new(node.inputs(), inputs),
-        &Params::new(node.params(), &values, &files),
+        &Params::new(node.params(), &values, files),
         &ctx,
     )
 }
@@ -171,24 +182,13 @@ pub fn eval_tiny(node: &dyn Node) -> Result<Outputs, NodeError> {
         .iter()
         .map(|p| Some(tiny_value(p.ty)))
         .collect();
-    let values: Vec<_> = node
-        .params()
-        .iter()
-        .map(|p| p.kind.default_value())
-        .collect();
     let mut files = BTreeMap::new();
     for p in node.params() {
         if matches!(p.kind, ParamKind::Path) {
             files.insert(p.name.to_string(), tiny_file(node.kind()));
         }
     }
-    let cancel = CancelToken::new();
-    let ctx = EvalCtx::new(1.0, Limits::default(), &cancel, &|_| {});
-    node.eval(
-        &Inputs::new(node.inputs(), &inputs),
-        &Params::new(node.params(), &values, &files),
-        &ctx,
-    )
+    eval_with_files(node, &inputs, &[], &files, 1.0, &CancelToken::new())
 }
 
 /// The label map of the peers' synthetic scene (`shared/peers/peer_pipeline.py`), in units
