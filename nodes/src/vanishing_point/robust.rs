@@ -19,9 +19,14 @@
 //! meander along an arch, two edges meeting at a corner) come from one side.
 //! The directions from V to the supporting segments are binned into
 //! [`SECTORS`] sectors of 30°; with `S_k` the supporting length in sector k
-//! the score is `(Σ_k √S_k)² / SECTORS`, which equals the supporting length
-//! when it is spread evenly and falls to 1/12 of it when it all lies in one
-//! sector. Candidates outside `bounds` (the picture) count with
+//! and γ = [`EVENNESS`] the score is `(Σ_k S_k^γ)^(1/γ) / SECTORS^(1/γ − 1)`,
+//! which equals the supporting length when it is spread evenly and falls to
+//! `SECTORS^(1 − 1/γ)` of it (0.13 for γ = 0.55) when it all lies in one
+//! sector. γ = ½ (a sum of square roots) penalised one-sided support so hard
+//! that a symmetric arcade seen from below — every orthogonal above V, in two
+//! narrow arms — lost to the figures' scattered edges (Perugino's *Pietà*);
+//! γ = 0.55 keeps every other test painting's estimate (see
+//! `docs/DECISIONS.md` for the sweep). Candidates outside `bounds` (the picture) count with
 //! [`OUTSIDE_WEIGHT`] of their score: V may lie outside, but a painting's
 //! clutter converges by chance far more often on the large area around the
 //! picture than on the picture itself.
@@ -66,6 +71,9 @@ use super::lines::LineSegment;
 
 /// Number of sectors of directions around V in the score.
 pub const SECTORS: usize = 12;
+/// The exponent γ of the score's sum over sectors (see the module doc): ½
+/// rewards evenly spread support most, 1 not at all.
+pub const EVENNESS: f64 = 0.55;
 /// Weight of the score of a candidate outside `bounds`.
 pub const OUTSIDE_WEIGHT: f64 = 0.5;
 /// The score, in image diagonals, at which the strength of the confidence
@@ -224,14 +232,15 @@ fn sector(l: &Line, v: [f64; 2]) -> usize {
     ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1)
 }
 
-/// `(Σ_k √S_k)² / SECTORS` over the inliers of `v` (see the module doc).
+/// `(Σ_k S_k^γ)^(1/γ) / SECTORS^(1/γ − 1)` over the inliers of `v` (see the
+/// module doc).
 fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64) -> f64 {
     let mut acc = [0f64; SECTORS];
     for l in lines.iter().filter(|l| supports(l, v, tol, gap)) {
         acc[sector(l, v)] += l.len;
     }
-    let r: f64 = acc.iter().map(|a| a.sqrt()).sum();
-    r * r / SECTORS as f64
+    let r: f64 = acc.iter().map(|a| a.powf(EVENNESS)).sum();
+    r.powf(1.0 / EVENNESS) / (SECTORS as f64).powf(1.0 / EVENNESS - 1.0)
 }
 
 /// The significance of the support of `v`: `(S − μ) / σ`, with `S` the

@@ -298,8 +298,8 @@ fn auto(gray: Raster<f32>) -> (Arc<Scene>, Outputs) {
 }
 
 /// Tolerance of the automatic estimate on the paintings, as a fraction of
-/// the image diagonal. Justification: (1) it is at least 2.6 times the
-/// uncertainty of every reference below (their standard errors are 0.04–0.56
+/// the image diagonal. Justification: (1) it is at least 2.5 times the
+/// uncertainty of every reference below (their standard errors are 0.04–0.80
 /// % of the diagonal and their largest leave-one-out shifts 0.05–0.76 %), so
 /// a pass or a failure is the estimate's, not the reference's; (2) what the
 /// relief takes from V is mainly the horizon row, from which the floor and
@@ -419,6 +419,14 @@ const TABITHA_VP: [f64; 2] = [1176.7, 423.3];
 /// px (0.26 %), loo 4.1 px.
 const FRA_ANGELICO_VP: [f64; 2] = [965.3, 373.8];
 
+/// Perugino's *Pietà* (Uffizi, 2351×2283, diagonal 3277 px): the receding
+/// mouldings of the arcade's capitals, six on the left and seven on the
+/// right (13 lines, `scripts/vp_reference/pi.json`), meet at (1180.1,
+/// 1911.6), on the Virgin's lap and on the arcade's axis of symmetry: rms
+/// 30.4 px, se 26.1 px (0.80 %), loo 15.7 px (0.48 %) — the least precise
+/// reference, since the mouldings are short (50–150 px) and far from V.
+const PIETA_VP: [f64; 2] = [1180.1, 1911.6];
+
 #[test]
 fn perugino_with_drawn_orthogonals() {
     assert_found(
@@ -473,6 +481,39 @@ fn tabitha_fresco() {
     );
 }
 
+/// The *Pietà*'s arcade is seen from below: every orthogonal lies above V,
+/// in two narrow arms (the capitals left and right), and the floor is
+/// hidden by the figures. The estimate finds V (0.7 % of the diagonal off;
+/// with the score's γ at ½ it was a confident 13.9 % miss on the figures'
+/// edges) but flags it: the support's spread is 0.08, like a drapery's
+/// pencil, so the confidence is 0.15.
+#[test]
+fn perugino_pieta_is_found() {
+    let (err, frac, conf) = auto_vs_reference(
+        "pieta",
+        "tests/data/paintings/perugino_pieta_uffizi.jpg",
+        PIETA_VP,
+    );
+    assert!(
+        frac < TOLERANCE_DIAGONALS,
+        "pieta: {err:.1} px = {:.2} % of the diagonal",
+        100.0 * frac
+    );
+    assert!(conf < CONFIDENT, "pieta: confidence {conf:.3}");
+}
+
+#[test]
+#[ignore = "known limitation: on the Pietà the estimate is right (0.7 % of the diagonal) but its \
+            confidence is 0.15, because all its support lies in a narrow fan above V (spread \
+            0.08); prints, asserts tolerance and confidence"]
+fn perugino_pieta_confident() {
+    assert_found(
+        "pieta",
+        "tests/data/paintings/perugino_pieta_uffizi.jpg",
+        PIETA_VP,
+    );
+}
+
 /// Portraits have no perspective: whatever point the estimate picks, its
 /// confidence stays below [`CONFIDENT`], which every correct estimate on the
 /// perspective paintings above exceeds.
@@ -518,7 +559,7 @@ fn fra_angelico_miss_is_flagged() {
 
 #[test]
 #[ignore = "known limitation: fully automatic VP on Fra Angelico's Annunciation is 377 px \
-            (19.4 % of the diagonal) off, confidence 0.09 (its orthogonals are nearly \
+            (19.4 % of the diagonal) off, confidence 0.13 (its orthogonals are nearly \
             horizontal); prints, asserts the tolerance"]
 fn fra_angelico_within_tolerance() {
     assert_found(
@@ -582,7 +623,7 @@ fn perugino_miss_is_flagged() {
 /// lines, whose detected pieces are 20–50 px long and point 2–6° off V).
 #[test]
 #[ignore = "known limitation: fully automatic VP on the plain Perugino is 79 px (8.6 % of the \
-            diagonal) off, at (329.8, 200.5), flagged at confidence 0.21 (support 2.2 standard \
+            diagonal) off, at (329.8, 200.5), flagged at confidence 0.22 (support 2.2 standard \
             deviations above chance); use `lines_in` (see \
             perugino_painting_with_the_piazza_marked); prints, asserts the tolerance"]
 fn perugino_unrestricted() {
@@ -624,6 +665,7 @@ fn dump_segments() {
             "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
         ),
         ("ml", "tests/data/paintings/leonardo_mona_lisa.jpg"),
+        ("pi", "tests/data/paintings/perugino_pieta_uffizi.jpg"),
         (
             "pe2",
             "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg",
