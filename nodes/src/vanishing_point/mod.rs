@@ -35,7 +35,9 @@ use crate::raster::Raster;
 use crate::scene::Scene;
 use crate::value::{Labels, PortType, Stat, Value};
 use lines::{LineSegment, detect_segments};
-use robust::{RobustSettings, VpEstimate, VpFailure, robust_vanishing_point};
+use robust::{
+    FULL_SPREAD, RobustSettings, STRENGTH_DIAGONALS, VpEstimate, VpFailure, robust_vanishing_point,
+};
 
 /// Line detection runs on a copy reduced by an integer factor to a diagonal
 /// of at most about this many pixels.
@@ -409,13 +411,7 @@ impl Node for VanishingPoint {
                         e.rms_deg
                     ));
                     if e.confidence < CONFIDENT {
-                        scene.notes.push(format!(
-                            "low confidence ({:.2} < {CONFIDENT}): few long lines converge on \
-                             V, or only from one side, or no more than chance would give; check \
-                             it: restrict `lines_in` to the architecture, or set `mode` to \
-                             \"lines\" and draw two or more orthogonals, or to \"manual\"",
-                            e.confidence
-                        ));
+                        scene.notes.push(low_confidence_note(e));
                     }
                     scene
                 }
@@ -444,6 +440,49 @@ impl Node for VanishingPoint {
         }
         Ok(finish(scene, stats))
     }
+}
+
+/// A confidence factor below this is named in the low-confidence note (the
+/// smallest one always is).
+const WEAK_FACTOR: f64 = 0.7;
+
+/// The scene note of an estimate below [`CONFIDENT`]: which of the
+/// confidence's factors are weak, with their values, and what to do.
+fn low_confidence_note(e: &VpEstimate) -> String {
+    let [strength, spread, significant] = e.factors;
+    let weakest = strength.min(spread).min(significant);
+    let mut why = Vec::new();
+    if strength < WEAK_FACTOR || strength == weakest {
+        why.push(format!(
+            "the lines converging on it are short ({:.2} image diagonals of evenly spread \
+             support, where {} and more count fully)",
+            e.support,
+            2.0 * STRENGTH_DIAGONALS
+        ));
+    }
+    if spread < WEAK_FACTOR || spread == weakest {
+        why.push(format!(
+            "they come from one side of it (spread {:.2}, where 0 is one direction and \
+             {FULL_SPREAD} or more counts fully), as a drapery's folds or a wing's feathers do, \
+             but also an arcade seen only from below",
+            e.spread
+        ));
+    }
+    if significant < WEAK_FACTOR || significant == weakest {
+        why.push(format!(
+            "they are hardly more than chance ({:.1} standard deviations above segments of \
+             random directions, where the best of the search's hypotheses reaches about {:.1} \
+             by chance)",
+            e.significance, e.chance_sigma
+        ));
+    }
+    format!(
+        "low confidence ({:.2} < {CONFIDENT}): {}; check it: restrict `lines_in` to the \
+         architecture, or set `mode` to \"lines\" and draw two or more orthogonals, or to \
+         \"manual\"",
+        e.confidence,
+        why.join("; ")
+    )
 }
 
 /// Where the lines drawn as `points` (pairs of ends, painting pixels) meet,

@@ -98,6 +98,12 @@ pub struct VpEstimate {
     /// positions and lengths but random directions would give, in standard
     /// deviations of that chance support (see the module doc).
     pub significance: f64,
+    /// The best that chance gives the winner of the search, in the same
+    /// standard deviations: `√(2 ln N)`, N the hypotheses tried.
+    pub chance_sigma: f64,
+    /// The confidence's three factors, each in [0, 1]: strength, spread
+    /// (`min(1, spread / FULL_SPREAD)`) and significance.
+    pub factors: [f64; 3],
     /// Number of segments supporting the point.
     pub inliers: usize,
     /// Number of usable segments (long enough, not horizontal or vertical).
@@ -425,12 +431,15 @@ pub fn robust_vanishing_point(
     let sigmas = significance(&lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
     let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
     let significant = 1.0 - (-(sigmas.max(0.0) / chance_max).powi(2)).exp();
+    let spread_factor = (spread / FULL_SPREAD).min(1.0);
     Ok(VpEstimate {
         point: v,
-        confidence: (strength * (spread / FULL_SPREAD).min(1.0) * significant).clamp(0.0, 1.0),
+        confidence: (strength * spread_factor * significant).clamp(0.0, 1.0),
         support,
         spread,
         significance: sigmas.min(1e6),
+        chance_sigma: chance_max,
+        factors: [strength, spread_factor, significant],
         inliers: inl.len(),
         usable: lines.len(),
         rms_deg: if inlier_len > 0.0 {

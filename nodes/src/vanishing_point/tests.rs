@@ -333,6 +333,16 @@ fn auto_vs_reference(name: &str, file: &str, reference: [f64; 2]) -> (f64, f64, 
     (err, err / diag, s.confidence)
 }
 
+/// The low-confidence note of the automatic estimate on `file`.
+fn low_confidence_note(file: &str) -> String {
+    let (s, _) = auto(painting(file));
+    s.notes
+        .iter()
+        .find(|n| n.starts_with("low confidence"))
+        .cloned()
+        .unwrap_or_default()
+}
+
 /// A miss (beyond the tolerance) of the automatic estimate must be flagged:
 /// its confidence below [`CONFIDENT`].
 fn assert_flagged_if_missed(name: &str, file: &str, reference: [f64; 2]) {
@@ -500,6 +510,13 @@ fn perugino_pieta_is_found() {
         100.0 * frac
     );
     assert!(conf < CONFIDENT, "pieta: confidence {conf:.3}");
+    // The note says why: one-sided support, not short or chance support.
+    let note = low_confidence_note("tests/data/paintings/perugino_pieta_uffizi.jpg");
+    assert!(note.contains("from one side of it (spread 0.08"), "{note}");
+    assert!(
+        !note.contains("short") && !note.contains("chance"),
+        "{note}"
+    );
 }
 
 #[test]
@@ -541,6 +558,7 @@ fn portraits_have_low_confidence() {
         );
         assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
         assert!(s.report().contains("low confidence"), "{}", s.report());
+        eprintln!("{name}: {}", low_confidence_note(file));
     }
 }
 
@@ -555,6 +573,11 @@ fn fra_angelico_miss_is_flagged() {
         "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
         FRA_ANGELICO_VP,
     );
+    // The robe's folds under the wing: short and one-sided, though not chance.
+    let note = low_confidence_note("tests/data/paintings/fra_angelico_annunciation_san_marco.jpg");
+    assert!(note.contains("short (0.15 image diagonals"), "{note}");
+    assert!(note.contains("from one side of it"), "{note}");
+    assert!(!note.contains("chance"), "{note}");
 }
 
 #[test]
@@ -615,6 +638,16 @@ fn perugino_miss_is_flagged() {
         "perugino unrestricted",
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
         PERUGINO_VP,
+    );
+    // Long and spread enough, but at chance level: only that is named.
+    let note = low_confidence_note("tests/data/paintings/perugino_delivery_of_the_keys.jpg");
+    assert!(
+        note.contains("hardly more than chance (2.2 standard deviations"),
+        "{note}"
+    );
+    assert!(
+        !note.contains("short") && !note.contains("one side"),
+        "{note}"
     );
 }
 
