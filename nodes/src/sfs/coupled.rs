@@ -139,10 +139,13 @@ struct Edge {
 }
 
 /// Everything one pixel's update needs.
+#[derive(Clone, Copy, Default)]
 struct Local {
     y: f32,
     shadow: bool,
     sum: [f32; 3],
+    // Read by the tests' reference update (`update_lanes` reads the lanes).
+    #[cfg_attr(not(test), allow(dead_code))]
     degree: f32,
     ex: [Edge; 2],
     ey: [Edge; 2],
@@ -189,6 +192,7 @@ fn local_eval(p: f32, q: f32, loc: &Local, wt: &Weights) -> (f32, [f32; 3], [f32
 }
 
 /// An accepted update of one pixel: gradient, normal and arcs.
+#[derive(Clone, Copy)]
 struct Moved {
     p: f32,
     q: f32,
@@ -196,20 +200,20 @@ struct Moved {
     arc: [f32; 4],
 }
 
-/// Damped Gauss–Newton with backtracking on one pixel at gradient `(p, q)`,
-/// whose normal `n` and arcs' cosines `(u, v)` are given (they are stored);
-/// `None` if no step lowers its part of `E`. One step per visit: a second
-/// one changed neither the outer iterations nor the result, and cost a third
-/// of the time.
+/// The Gauss–Newton step of one pixel at gradient `(p, q)`, whose normal
+/// `n` and arcs' cosines `(u, v)` are given: `(Δp, Δq, f0, ok)`, `f0` its
+/// part of `E` now, `ok` false when the 2×2 system is not positive definite.
+/// The tests' reference for `update_lanes`, which has the same arithmetic.
+#[cfg(test)]
 #[inline(always)]
-fn update_pixel(
+fn newton_step(
     p: f32,
     q: f32,
     n: [f32; 3],
     (u, v): (f32, f32),
     loc: &Local,
     wt: &Weights,
-) -> Option<Moved> {
+) -> (f32, f32, f32, bool) {
     let l = wt.light;
     let ig = n[2];
     let nl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
@@ -245,12 +249,33 @@ fn update_pixel(
     let eps = 1e-9 + 1e-6 * (hpp + hqq);
     let (hpp, hqq) = (hpp + eps, hqq + eps);
     let det = hpp * hqq - hpq * hpq;
-    if det.is_nan() || det <= 0.0 {
-        return None;
-    }
+    // `det > 0` is false for NaN too.
     let id = 1.0 / det;
     let dp = -(hqq * gp - hpq * gq) * id;
     let dq = -(-hpq * gp + hpp * gq) * id;
+    (dp, dq, f0, det > 0.0)
+}
+
+/// Damped Gauss–Newton with backtracking on one pixel at gradient `(p, q)`,
+/// whose normal `n` and arcs' cosines `(u, v)` are given (they are stored);
+/// `None` if no step lowers its part of `E`. One step per visit: a second
+/// one changed neither the outer iterations nor the result, and cost a third
+/// of the time. The sweep runs the same arithmetic [`LANES`] pixels at a
+/// time (`update_lanes`); this is its reference in the tests.
+#[cfg(test)]
+#[inline(always)]
+fn update_pixel(
+    p: f32,
+    q: f32,
+    n: [f32; 3],
+    uv: (f32, f32),
+    loc: &Local,
+    wt: &Weights,
+) -> Option<Moved> {
+    let (dp, dq, f0, ok) = newton_step(p, q, n, uv, loc, wt);
+    if !ok {
+        return None;
+    }
     let mut t = 1.0;
     for _ in 0..HALVINGS {
         let np = (p + t * dp).clamp(-P_MAX, P_MAX);
@@ -267,6 +292,253 @@ fn update_pixel(
         t *= 0.5;
     }
     None
+}
+
+/// Pixels updated together by the sweep: the backtracking's divisions and
+/// roots then run in vector registers.
+const LANES: usize = 16;
+
+/// The inputs of [`LANES`] pixels' updates, one array per field (so the
+/// lanes load as vectors); a lane with `free` false is inert (its values are
+/// harmless defaults and it is never accepted).
+#[derive(Clone, Copy)]
+struct Lanes {
+    free: [bool; LANES],
+    p: [f32; LANES],
+    q: [f32; LANES],
+    n: [[f32; LANES]; 3],
+    u: [f32; LANES],
+    v: [f32; LANES],
+    y: [f32; LANES],
+    shadow: [bool; LANES],
+    sum: [[f32; LANES]; 3],
+    degree: [f32; LANES],
+    /// Edges left, right, up, down; fields `on, dz, s, c`.
+    edge: [[[f32; LANES]; 4]; 4],
+}
+
+impl Default for Lanes {
+    fn default() -> Self {
+        Self {
+            free: [false; LANES],
+            p: [0.0; LANES],
+            q: [0.0; LANES],
+            n: [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
+            u: [1.0; LANES],
+            v: [1.0; LANES],
+            y: [0.0; LANES],
+            shadow: [false; LANES],
+            sum: [[0.0; LANES]; 3],
+            degree: [0.0; LANES],
+            edge: [[[0.0; LANES]; 4]; 4],
+        }
+    }
+}
+
+impl Lanes {
+    /// Lane `l`'s pixel: `(p, q, n, (u, v), local data)`.
+    #[inline(always)]
+    fn pixel(&self, l: usize) -> (f32, f32, [f32; 3], (f32, f32), Local) {
+        let e = |k: usize| Edge {
+            on: self.edge[k][0][l],
+            dz: self.edge[k][1][l],
+            s: self.edge[k][2][l],
+            c: self.edge[k][3][l],
+        };
+        (
+            self.p[l],
+            self.q[l],
+            [self.n[0][l], self.n[1][l], self.n[2][l]],
+            (self.u[l], self.v[l]),
+            Local {
+                y: self.y[l],
+                shadow: self.shadow[l],
+                sum: [self.sum[0][l], self.sum[1][l], self.sum[2][l]],
+                degree: self.degree[l],
+                ex: [e(0), e(1)],
+                ey: [e(2), e(3)],
+            },
+        )
+    }
+
+    /// Sets lane `l` to a free pixel (the sweep fills the fields in place).
+    #[cfg(test)]
+    fn set(&mut self, l: usize, (p, q): (f32, f32), n: [f32; 3], (u, v): (f32, f32), loc: &Local) {
+        self.free[l] = true;
+        (self.p[l], self.q[l], self.u[l], self.v[l]) = (p, q, u, v);
+        for (c, (&nc, &sc)) in n.iter().zip(&loc.sum).enumerate() {
+            self.n[c][l] = nc;
+            self.sum[c][l] = sc;
+        }
+        (self.y[l], self.shadow[l], self.degree[l]) = (loc.y, loc.shadow, loc.degree);
+        for (k, e) in [loc.ex[0], loc.ex[1], loc.ey[0], loc.ey[1]]
+            .iter()
+            .enumerate()
+        {
+            self.edge[k][0][l] = e.on;
+            self.edge[k][1][l] = e.dz;
+            self.edge[k][2][l] = e.s;
+            self.edge[k][3][l] = e.c;
+        }
+    }
+}
+
+/// `update_pixel` (the tests' reference) for every lane of `x`, bit for bit:
+/// the Newton steps and the full-step trials for all lanes at once, then the
+/// backtracking's halvings (the same trial sequence each pixel takes alone)
+/// for the lanes that need them, one at a time.
+// The first target the CPU has wins (multiversion checks them in order):
+// the widest comes first.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
+    // Written as short loops over the lanes, each the scalar code's
+    // arithmetic in the same order (`newton_step`, then `local_eval` at the
+    // full step), so that the compiler turns each into vector instructions.
+    let [l0, l1, l2] = wt.light;
+    let (lam, mu) = (wt.lambda, wt.mu);
+    let [n0, n1, n2] = &x.n;
+    let mut gp = [0f32; LANES];
+    let mut gq = [0f32; LANES];
+    let mut hpp = [0f32; LANES];
+    let mut hpq = [0f32; LANES];
+    let mut hqq = [0f32; LANES];
+    let mut base = [0f32; LANES];
+    for l in 0..LANES {
+        let ig = n2[l];
+        let nl = n0[l] * l0 + n1[l] * l1 + n2[l] * l2;
+        let active = !(x.shadow[l] && nl <= 0.0);
+        let rd = if active { nl - x.y[l] } else { 0.0 };
+        let jp = (l0 - nl * n0[l]) * ig;
+        let jq = (l1 - nl * n1[l]) * ig;
+        let [s0, s1, s2] = [x.sum[0][l], x.sum[1][l], x.sum[2][l]];
+        let ns = n0[l] * s0 + n1[l] * s1 + n2[l] * s2;
+        let sp = (s0 - ns * n0[l]) * ig;
+        let sq = (s1 - ns * n1[l]) * ig;
+        let ig2 = ig * ig;
+        let a = if active { 1.0 } else { 0.0 };
+        gp[l] = a * rd * jp - lam * sp;
+        gq[l] = a * rd * jq - lam * sq;
+        hpp[l] = a * jp * jp + lam * x.degree[l] * (1.0 - n0[l] * n0[l]) * ig2;
+        hpq[l] = a * jp * jq - lam * x.degree[l] * n0[l] * n1[l] * ig2;
+        hqq[l] = a * jq * jq + lam * x.degree[l] * (1.0 - n1[l] * n1[l]) * ig2;
+        base[l] = rd * rd - 2.0 * lam * ns;
+    }
+    let mut ei = [0f32; LANES];
+    for (k, e) in x.edge.iter().enumerate() {
+        let (own, c, g, hh) = if k < 2 {
+            (&x.p, &x.u, &mut gp, &mut hpp)
+        } else {
+            (&x.q, &x.v, &mut gq, &mut hqq)
+        };
+        for l in 0..LANES {
+            let edge = Edge {
+                on: e[0][l],
+                dz: e[1][l],
+                s: e[2][l],
+                c: e[3][l],
+            };
+            let (r, d) = edge_term(own[l], c[l], &edge);
+            g[l] += mu * r * d;
+            hh[l] += mu * d * d;
+            ei[l] += r * r;
+        }
+    }
+    let mut dp = [0f32; LANES];
+    let mut dq = [0f32; LANES];
+    let mut f0 = [0f32; LANES];
+    let mut live = [false; LANES];
+    for l in 0..LANES {
+        f0[l] = base[l] + mu * ei[l];
+        let eps = 1e-9 + 1e-6 * (hpp[l] + hqq[l]);
+        let (hp, hq) = (hpp[l] + eps, hqq[l] + eps);
+        let det = hp * hq - hpq[l] * hpq[l];
+        let id = 1.0 / det;
+        dp[l] = -(hq * gp[l] - hpq[l] * gq[l]) * id;
+        dq[l] = -(-hpq[l] * gp[l] + hp * gq[l]) * id;
+        // `det > 0` is false for NaN too.
+        live[l] = det > 0.0 && x.free[l];
+    }
+    // The full step for every lane at once; most pixels take it.
+    let mut np = [0f32; LANES];
+    let mut nq = [0f32; LANES];
+    let mut nn = [[0f32; LANES]; 3];
+    let mut na = [[0f32; LANES]; 4];
+    let mut e = [0f32; LANES];
+    for l in 0..LANES {
+        np[l] = (x.p[l] + dp[l]).clamp(-P_MAX, P_MAX);
+        nq[l] = (x.q[l] + dq[l]).clamp(-P_MAX, P_MAX);
+        let n = normal_of(np[l], nq[l]);
+        let nl = n[0] * l0 + n[1] * l1 + n[2] * l2;
+        let rd = if x.shadow[l] && nl <= 0.0 {
+            0.0
+        } else {
+            nl - x.y[l]
+        };
+        let ns = n[0] * x.sum[0][l] + n[1] * x.sum[1][l] + n[2] * x.sum[2][l];
+        let arc = arc_of(np[l], nq[l]);
+        for c in 0..3 {
+            nn[c][l] = n[c];
+        }
+        for c in 0..4 {
+            na[c][l] = arc[c];
+        }
+        e[l] = rd * rd - 2.0 * lam * ns;
+    }
+    let mut ei = [0f32; LANES];
+    for (k, ed) in x.edge.iter().enumerate() {
+        let (own, c) = if k < 2 { (&np, &na[1]) } else { (&nq, &na[3]) };
+        for l in 0..LANES {
+            let edge = Edge {
+                on: ed[0][l],
+                dz: ed[1][l],
+                s: ed[2][l],
+                c: ed[3][l],
+            };
+            let (r, _) = edge_term(own[l], c[l], &edge);
+            ei[l] += r * r;
+        }
+    }
+    let mut take = [false; LANES];
+    let mut open = [false; LANES];
+    for l in 0..LANES {
+        take[l] = live[l] && e[l] + mu * ei[l] <= f0[l];
+        open[l] = live[l] && !take[l];
+    }
+    let mut out = [None; LANES];
+    for l in 0..LANES {
+        if take[l] {
+            out[l] = Some(Moved {
+                p: np[l],
+                q: nq[l],
+                n: [nn[0][l], nn[1][l], nn[2][l]],
+                arc: [na[0][l], na[1][l], na[2][l], na[3][l]],
+            });
+        }
+    }
+    // The halvings, one pixel at a time for the few that need them.
+    for l in (0..LANES).filter(|&l| open[l]) {
+        let (p, q, _, _, loc) = x.pixel(l);
+        let mut t = 0.5f32;
+        for _ in 1..HALVINGS {
+            let tp = (p + t * dp[l]).clamp(-P_MAX, P_MAX);
+            let tq = (q + t * dq[l]).clamp(-P_MAX, P_MAX);
+            let (e, n, arc) = local_eval(tp, tq, &loc, wt);
+            if e <= f0[l] {
+                out[l] = Some(Moved {
+                    p: tp,
+                    q: tq,
+                    n,
+                    arc,
+                });
+                break;
+            }
+            t *= 0.5;
+        }
+    }
+    out
 }
 
 /// The Eq. 16 edge flags of a level: right and down, split layout.
@@ -311,90 +583,89 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                 let er_o = edges.r.row(o, y);
                 let ed_s = edges.d.row(c, y);
                 let mut ch = 0.0f64;
-                for k in 0..hw {
-                    if fl[k] & FREE == 0 {
-                        continue;
-                    }
-                    let zi = zs[k];
-                    let mut sum = [0f32; 3];
-                    let mut add = |v: [f32; 3]| {
-                        sum[0] += v[0];
-                        sum[1] += v[1];
-                        sum[2] += v[2];
-                    };
-                    let (kl, kr) = ((k + t).checked_sub(1), k + t);
-                    let mut ex = [Edge::default(); 2];
-                    let mut ey = [Edge::default(); 2];
-                    if let Some(kl) = kl {
-                        add(nor[kl]);
-                        if er_o[kl] {
-                            let a = aor[kl];
-                            ex[0] = Edge {
-                                on: 1.0,
-                                dz: zi - zo[kl],
-                                s: a[0],
-                                c: a[1],
-                            };
+                // One set of lanes per row: each chunk clears `free` and
+                // writes every field of its free lanes; the other lanes keep
+                // stale (finite) values, which are computed and discarded.
+                let mut x = Lanes::default();
+                let mut k0 = 0;
+                while k0 < hw {
+                    let m = (hw - k0).min(LANES);
+                    x.free = [false; LANES];
+                    for (l, k) in (k0..k0 + m).enumerate() {
+                        if fl[k] & FREE == 0 {
+                            continue;
+                        }
+                        let zi = zs[k];
+                        let mut sum = [0f32; 3];
+                        let mut add = |v: [f32; 3]| {
+                            sum[0] += v[0];
+                            sum[1] += v[1];
+                            sum[2] += v[2];
+                        };
+                        // Edges left, right, up, down: `(on, dz, s, c)`.
+                        let mut edge = [[0f32; 4]; 4];
+                        let (kl, kr) = ((k + t).checked_sub(1), k + t);
+                        if let Some(kl) = kl {
+                            add(nor[kl]);
+                            if er_o[kl] {
+                                let a = aor[kl];
+                                edge[0] = [1.0, zi - zo[kl], a[0], a[1]];
+                            }
+                        }
+                        if kr < hw && (2 * k + t + 1) < field.y.w {
+                            add(nor[kr]);
+                            if er_s[k] {
+                                let a = aor[kr];
+                                edge[1] = [1.0, zo[kr] - zi, a[0], a[1]];
+                            }
+                        }
+                        if y > 0 {
+                            let j = (y - 1) * hw + k;
+                            add(no[j]);
+                            if edges.d.row(o, y - 1)[k] {
+                                let a = ao[j];
+                                edge[2] = [1.0, z.c[o][j] - zi, a[2], a[3]];
+                            }
+                        }
+                        if y + 1 < h {
+                            let j = (y + 1) * hw + k;
+                            add(no[j]);
+                            if ed_s[k] {
+                                let a = ao[j];
+                                edge[3] = [1.0, zi - z.c[o][j], a[2], a[3]];
+                            }
+                        }
+                        let a = arow[k];
+                        let n = nrow[k];
+                        x.free[l] = true;
+                        (x.p[l], x.q[l]) = (a[0] / a[1], a[2] / a[3]);
+                        (x.u[l], x.v[l]) = (a[1], a[3]);
+                        for c in 0..3 {
+                            x.n[c][l] = n[c];
+                            x.sum[c][l] = sum[c];
+                        }
+                        (x.y[l], x.shadow[l], x.degree[l]) = (yv[k], fl[k] & SHADOWED != 0, dg[k]);
+                        for (lane, f) in x.edge.iter_mut().zip(&edge) {
+                            for (field, &v) in lane.iter_mut().zip(f) {
+                                field[l] = v;
+                            }
                         }
                     }
-                    if kr < hw && (2 * k + t + 1) < field.y.w {
-                        add(nor[kr]);
-                        if er_s[k] {
-                            let a = aor[kr];
-                            ex[1] = Edge {
-                                on: 1.0,
-                                dz: zo[kr] - zi,
-                                s: a[0],
-                                c: a[1],
-                            };
+                    if x.free.iter().any(|&f| f) {
+                        let moved = update_lanes(&x, wt);
+                        for (l, k) in (k0..k0 + m).enumerate() {
+                            if let Some(mv) = moved[l]
+                                && (mv.p != x.p[l] || mv.q != x.q[l])
+                            {
+                                let (nn, old) = (mv.n, nrow[k]);
+                                let d = [nn[0] - old[0], nn[1] - old[1], nn[2] - old[2]];
+                                ch += f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+                                nrow[k] = nn;
+                                arow[k] = mv.arc;
+                            }
                         }
                     }
-                    if y > 0 {
-                        let j = (y - 1) * hw + k;
-                        add(no[j]);
-                        if edges.d.row(o, y - 1)[k] {
-                            let a = ao[j];
-                            ey[0] = Edge {
-                                on: 1.0,
-                                dz: z.c[o][j] - zi,
-                                s: a[2],
-                                c: a[3],
-                            };
-                        }
-                    }
-                    if y + 1 < h {
-                        let j = (y + 1) * hw + k;
-                        add(no[j]);
-                        if ed_s[k] {
-                            let a = ao[j];
-                            ey[1] = Edge {
-                                on: 1.0,
-                                dz: zi - z.c[o][j],
-                                s: a[2],
-                                c: a[3],
-                            };
-                        }
-                    }
-                    let loc = Local {
-                        y: yv[k],
-                        shadow: fl[k] & SHADOWED != 0,
-                        sum,
-                        degree: dg[k],
-                        ex,
-                        ey,
-                    };
-                    let a = arow[k];
-                    let (p0, q0) = (a[0] / a[1], a[2] / a[3]);
-                    let old = nrow[k];
-                    if let Some(m) = update_pixel(p0, q0, old, (a[1], a[3]), &loc, wt)
-                        && (m.p != p0 || m.q != q0)
-                    {
-                        let nn = m.n;
-                        let d = [nn[0] - old[0], nn[1] - old[1], nn[2] - old[2]];
-                        ch += f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
-                        nrow[k] = nn;
-                        arow[k] = m.arc;
-                    }
+                    k0 += m;
                 }
                 ch
             })
@@ -510,4 +781,101 @@ pub fn solve_level(
     rep.terms = terms;
     rep.energy = terms[0] + f64::from(wt.lambda) * terms[1] + f64::from(wt.mu) * terms[2];
     Ok(rep)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use rilievo_synth::rng::SplitMix64;
+
+    /// A random pixel update problem: gradients up to the clamp, shadowed or
+    /// not, edges on or off, saturated arcs among them.
+    fn random_lanes(rng: &mut SplitMix64) -> Lanes {
+        let mut x = Lanes::default();
+        let mut r = |lo: f64, hi: f64| rng.range(lo, hi) as f32;
+        for l in 0..LANES {
+            let big = r(0.0, 1.0) < 0.2;
+            let (p, q) = if big {
+                (r(-P_MAX as f64, P_MAX as f64), r(-30.0, 30.0))
+            } else {
+                (r(-2.0, 2.0), r(-2.0, 2.0))
+            };
+            let arc = arc_of(p, q);
+            let edge = |r: &mut dyn FnMut(f64, f64) -> f32| {
+                if r(0.0, 1.0) < 0.15 {
+                    Edge::default()
+                } else {
+                    let (pp, qq) = (r(-5.0, 5.0), r(-5.0, 5.0));
+                    let a = arc_of(pp, qq);
+                    Edge {
+                        on: 1.0,
+                        dz: r(-4.0, 4.0),
+                        s: a[0],
+                        c: a[1],
+                    }
+                }
+            };
+            let ex = [edge(&mut r), edge(&mut r)];
+            let ey = [edge(&mut r), edge(&mut r)];
+            let loc = Local {
+                y: r(0.0, 1.0),
+                shadow: r(0.0, 1.0) < 0.3,
+                sum: [r(-2.0, 2.0), r(-2.0, 2.0), r(0.0, 4.0)],
+                degree: [2.0, 3.0, 4.0][(r(0.0, 2.999)) as usize],
+                ex,
+                ey,
+            };
+            if r(0.0, 1.0) < 0.9 {
+                x.set(l, (p, q), normal_of(p, q), (arc[1], arc[3]), &loc);
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn lanes_update_bit_for_bit_as_one_pixel() {
+        let mut rng = SplitMix64::new(0x5eed);
+        let (mut moved, mut refused) = (0, 0);
+        for case in 0..4000 {
+            let x = random_lanes(&mut rng);
+            let light = normal_of(0.4 * (case % 5) as f32 - 0.8, 0.3);
+            let wt = Weights {
+                lambda: [0.5, 2.25, 4.0][case % 3],
+                mu: MU,
+                light,
+            };
+            let got = update_lanes(&x, &wt);
+            for (l, &got) in got.iter().enumerate() {
+                let (p, q, n, uv, loc) = x.pixel(l);
+                let want = x.free[l]
+                    .then(|| update_pixel(p, q, n, uv, &loc, &wt))
+                    .flatten();
+                match (got, want) {
+                    (None, None) => refused += usize::from(x.free[l]),
+                    (Some(g), Some(w)) => {
+                        let bits = |m: Moved| {
+                            [
+                                m.p, m.q, m.n[0], m.n[1], m.n[2], m.arc[0], m.arc[1], m.arc[2],
+                                m.arc[3],
+                            ]
+                            .map(f32::to_bits)
+                        };
+                        assert_eq!(bits(g), bits(w), "case {case} lane {l}");
+                        moved += 1;
+                    }
+                    (g, w) => panic!(
+                        "case {case} lane {l}: lanes {:?}, pixel {:?}",
+                        g.map(|m| m.p),
+                        w.map(|m| m.p)
+                    ),
+                }
+            }
+        }
+        // The cases exercise acceptance and refusal both.
+        assert!(
+            moved > 10_000 && refused > 100,
+            "{moved} moved, {refused} refused"
+        );
+    }
 }

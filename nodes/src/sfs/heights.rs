@@ -97,10 +97,15 @@ fn arcs_fast(n: [f32; 3]) -> [f32; 4] {
 #[inline(always)]
 pub fn half_tan(sa: f32, ca: f32, sb: f32, cb: f32) -> f32 {
     let (num, den) = (sa + sb, ca + cb);
+    // Both results are computed and one is selected (no branch), so the
+    // coupled sweep's lanes vectorise; the division's result is discarded
+    // where it would saturate (or be 0/0).
+    let ratio = num / den;
+    let saturated = if num == 0.0 { 0.0 } else { Q_MAX.copysign(num) };
     if num.abs() >= Q_MAX * den {
-        if num == 0.0 { 0.0 } else { Q_MAX.copysign(num) }
+        saturated
     } else {
-        num / den
+        ratio
     }
 }
 
