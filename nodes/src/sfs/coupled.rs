@@ -15,6 +15,9 @@
 //!   Gauss–Newton step on its own `(p, q)` with backtracking, accepting only
 //!   a step that does not raise its part of `E` — so a sweep never raises
 //!   `E`, and pixels of one colour are independent (parallel, deterministic).
+//!   A row's pixels go through it 16 at a time in per-field lane arrays, so
+//!   the divisions and roots run as vector instructions; the result is bit
+//!   for bit that of one pixel at a time (tested).
 //! * **z step**: the minimiser over `z` is Eq. 16 for the current normals,
 //!   solved by multigrid-preconditioned CG warm-started from the previous
 //!   `z`, then over-relaxed by [`Z_OMEGA`] (`E` is quadratic in `z`, so for
