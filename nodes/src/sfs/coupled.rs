@@ -320,6 +320,17 @@ struct Lanes {
     edge: [[[f32; LANES]; 4]; 4],
 }
 
+/// Lane `l` of one edge's `(on, dz, s, c)` arrays.
+#[inline(always)]
+fn lane_edge(e: &[[f32; LANES]; 4], l: usize) -> Edge {
+    Edge {
+        on: e[0][l],
+        dz: e[1][l],
+        s: e[2][l],
+        c: e[3][l],
+    }
+}
+
 impl Default for Lanes {
     fn default() -> Self {
         Self {
@@ -342,12 +353,7 @@ impl Lanes {
     /// Lane `l`'s pixel: `(p, q, n, (u, v), local data)`.
     #[inline(always)]
     fn pixel(&self, l: usize) -> (f32, f32, [f32; 3], (f32, f32), Local) {
-        let e = |k: usize| Edge {
-            on: self.edge[k][0][l],
-            dz: self.edge[k][1][l],
-            s: self.edge[k][2][l],
-            c: self.edge[k][3][l],
-        };
+        let e = |k: usize| lane_edge(&self.edge[k], l);
         (
             self.p[l],
             self.q[l],
@@ -437,13 +443,7 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
             (&x.q, &x.v, &mut gq, &mut hqq)
         };
         for l in 0..LANES {
-            let edge = Edge {
-                on: e[0][l],
-                dz: e[1][l],
-                s: e[2][l],
-                c: e[3][l],
-            };
-            let (r, d) = edge_term(own[l], c[l], &edge);
+            let (r, d) = edge_term(own[l], c[l], &lane_edge(e, l));
             g[l] += mu * r * d;
             hh[l] += mu * d * d;
             ei[l] += r * r;
@@ -494,13 +494,7 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
     for (k, ed) in x.edge.iter().enumerate() {
         let (own, c) = if k < 2 { (&np, &na[1]) } else { (&nq, &na[3]) };
         for l in 0..LANES {
-            let edge = Edge {
-                on: ed[0][l],
-                dz: ed[1][l],
-                s: ed[2][l],
-                c: ed[3][l],
-            };
-            let (r, _) = edge_term(own[l], c[l], &edge);
+            let (r, _) = edge_term(own[l], c[l], &lane_edge(ed, l));
             ei[l] += r * r;
         }
     }
