@@ -147,8 +147,6 @@ struct Local {
     y: f32,
     shadow: bool,
     sum: [f32; 3],
-    // Read by the tests' reference update (`update_lanes` reads the lanes).
-    #[cfg_attr(not(test), allow(dead_code))]
     degree: f32,
     ex: [Edge; 2],
     ey: [Edge; 2],
@@ -206,8 +204,6 @@ struct Moved {
 /// The Gauss–Newton step of one pixel at gradient `(p, q)`, whose normal
 /// `n` and arcs' cosines `(u, v)` are given: `(Δp, Δq, f0, ok)`, `f0` its
 /// part of `E` now, `ok` false when the 2×2 system is not positive definite.
-/// The tests' reference for `update_lanes`, which has the same arithmetic.
-#[cfg(test)]
 #[inline(always)]
 fn newton_step(
     p: f32,
@@ -263,8 +259,9 @@ fn newton_step(
 /// whose normal `n` and arcs' cosines `(u, v)` are given (they are stored);
 /// `None` if no step lowers its part of `E`. One step per visit: a second
 /// one changed neither the outer iterations nor the result, and cost a third
-/// of the time. The sweep runs the same arithmetic [`LANES`] pixels at a
-/// time (`update_lanes`); this is its reference in the tests.
+/// of the time. The sweep runs it [`LANES`] pixels at a time
+/// (`update_lanes`, on the same `newton_step` and `local_eval`); this is
+/// its reference for the trial sequence in the tests.
 #[cfg(test)]
 #[inline(always)]
 fn update_pixel(
@@ -370,8 +367,8 @@ impl Lanes {
         )
     }
 
-    /// Sets lane `l` to a free pixel (the sweep fills the fields in place).
-    #[cfg(test)]
+    /// Sets lane `l` to a free pixel.
+    #[inline(always)]
     fn set(&mut self, l: usize, (p, q): (f32, f32), n: [f32; 3], (u, v): (f32, f32), loc: &Local) {
         self.free[l] = true;
         (self.p[l], self.q[l], self.u[l], self.v[l]) = (p, q, u, v);
@@ -403,105 +400,38 @@ impl Lanes {
     "x86_64+avx2+fma"
 ))]
 fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
-    // Written as short loops over the lanes, each the scalar code's
-    // arithmetic in the same order (`newton_step`, then `local_eval` at the
-    // full step), so that the compiler turns each into vector instructions.
-    let [l0, l1, l2] = wt.light;
-    let (lam, mu) = (wt.lambda, wt.mu);
-    let [n0, n1, n2] = &x.n;
-    let mut gp = [0f32; LANES];
-    let mut gq = [0f32; LANES];
-    let mut hpp = [0f32; LANES];
-    let mut hpq = [0f32; LANES];
-    let mut hqq = [0f32; LANES];
-    let mut base = [0f32; LANES];
-    for l in 0..LANES {
-        let ig = n2[l];
-        let nl = n0[l] * l0 + n1[l] * l1 + n2[l] * l2;
-        let active = !(x.shadow[l] && nl <= 0.0);
-        let rd = if active { nl - x.y[l] } else { 0.0 };
-        let jp = (l0 - nl * n0[l]) * ig;
-        let jq = (l1 - nl * n1[l]) * ig;
-        let [s0, s1, s2] = [x.sum[0][l], x.sum[1][l], x.sum[2][l]];
-        let ns = n0[l] * s0 + n1[l] * s1 + n2[l] * s2;
-        let sp = (s0 - ns * n0[l]) * ig;
-        let sq = (s1 - ns * n1[l]) * ig;
-        let ig2 = ig * ig;
-        let a = if active { 1.0 } else { 0.0 };
-        gp[l] = a * rd * jp - lam * sp;
-        gq[l] = a * rd * jq - lam * sq;
-        hpp[l] = a * jp * jp + lam * x.degree[l] * (1.0 - n0[l] * n0[l]) * ig2;
-        hpq[l] = a * jp * jq - lam * x.degree[l] * n0[l] * n1[l] * ig2;
-        hqq[l] = a * jq * jq + lam * x.degree[l] * (1.0 - n1[l] * n1[l]) * ig2;
-        base[l] = rd * rd - 2.0 * lam * ns;
-    }
-    let mut ei = [0f32; LANES];
-    for (k, e) in x.edge.iter().enumerate() {
-        let (own, c, g, hh) = if k < 2 {
-            (&x.p, &x.u, &mut gp, &mut hpp)
-        } else {
-            (&x.q, &x.v, &mut gq, &mut hqq)
-        };
-        for l in 0..LANES {
-            let (r, d) = edge_term(own[l], c[l], &lane_edge(e, l));
-            g[l] += mu * r * d;
-            hh[l] += mu * d * d;
-            ei[l] += r * r;
-        }
-    }
+    // Short loops over the lanes, each calling the one-pixel functions, so
+    // that the compiler turns each into vector instructions (they have no
+    // branches, only selects).
     let mut dp = [0f32; LANES];
     let mut dq = [0f32; LANES];
     let mut f0 = [0f32; LANES];
     let mut live = [false; LANES];
     for l in 0..LANES {
-        f0[l] = base[l] + mu * ei[l];
-        let eps = 1e-9 + 1e-6 * (hpp[l] + hqq[l]);
-        let (hp, hq) = (hpp[l] + eps, hqq[l] + eps);
-        let det = hp * hq - hpq[l] * hpq[l];
-        let id = 1.0 / det;
-        dp[l] = -(hq * gp[l] - hpq[l] * gq[l]) * id;
-        dq[l] = -(-hpq[l] * gp[l] + hp * gq[l]) * id;
-        // `det > 0` is false for NaN too.
-        live[l] = det > 0.0 && x.free[l];
+        let (p, q, n, uv, loc) = x.pixel(l);
+        let (a, b, f, ok) = newton_step(p, q, n, uv, &loc, wt);
+        (dp[l], dq[l], f0[l]) = (a, b, f);
+        live[l] = ok && x.free[l];
     }
     // The full step for every lane at once; most pixels take it.
     let mut np = [0f32; LANES];
     let mut nq = [0f32; LANES];
     let mut nn = [[0f32; LANES]; 3];
     let mut na = [[0f32; LANES]; 4];
-    let mut e = [0f32; LANES];
+    let mut take = [false; LANES];
+    let mut open = [false; LANES];
     for l in 0..LANES {
+        let loc = x.pixel(l).4;
         np[l] = (x.p[l] + dp[l]).clamp(-P_MAX, P_MAX);
         nq[l] = (x.q[l] + dq[l]).clamp(-P_MAX, P_MAX);
-        let n = normal_of(np[l], nq[l]);
-        let nl = n[0] * l0 + n[1] * l1 + n[2] * l2;
-        let rd = if x.shadow[l] && nl <= 0.0 {
-            0.0
-        } else {
-            nl - x.y[l]
-        };
-        let ns = n[0] * x.sum[0][l] + n[1] * x.sum[1][l] + n[2] * x.sum[2][l];
-        let arc = arc_of(np[l], nq[l]);
+        let (e, n, arc) = local_eval(np[l], nq[l], &loc, wt);
         for c in 0..3 {
             nn[c][l] = n[c];
         }
         for c in 0..4 {
             na[c][l] = arc[c];
         }
-        e[l] = rd * rd - 2.0 * lam * ns;
-    }
-    let mut ei = [0f32; LANES];
-    for (k, ed) in x.edge.iter().enumerate() {
-        let (own, c) = if k < 2 { (&np, &na[1]) } else { (&nq, &na[3]) };
-        for l in 0..LANES {
-            let (r, _) = edge_term(own[l], c[l], &lane_edge(ed, l));
-            ei[l] += r * r;
-        }
-    }
-    let mut take = [false; LANES];
-    let mut open = [false; LANES];
-    for l in 0..LANES {
-        take[l] = live[l] && e[l] + mu * ei[l] <= f0[l];
+        take[l] = live[l] && e <= f0[l];
         open[l] = live[l] && !take[l];
     }
     let mut out = [None; LANES];
@@ -599,21 +529,31 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                             sum[1] += v[1];
                             sum[2] += v[2];
                         };
-                        // Edges left, right, up, down: `(on, dz, s, c)`.
-                        let mut edge = [[0f32; 4]; 4];
                         let (kl, kr) = ((k + t).checked_sub(1), k + t);
+                        let mut ex = [Edge::default(); 2];
+                        let mut ey = [Edge::default(); 2];
                         if let Some(kl) = kl {
                             add(nor[kl]);
                             if er_o[kl] {
                                 let a = aor[kl];
-                                edge[0] = [1.0, zi - zo[kl], a[0], a[1]];
+                                ex[0] = Edge {
+                                    on: 1.0,
+                                    dz: zi - zo[kl],
+                                    s: a[0],
+                                    c: a[1],
+                                };
                             }
                         }
                         if kr < hw && (2 * k + t + 1) < field.y.w {
                             add(nor[kr]);
                             if er_s[k] {
                                 let a = aor[kr];
-                                edge[1] = [1.0, zo[kr] - zi, a[0], a[1]];
+                                ex[1] = Edge {
+                                    on: 1.0,
+                                    dz: zo[kr] - zi,
+                                    s: a[0],
+                                    c: a[1],
+                                };
                             }
                         }
                         if y > 0 {
@@ -621,7 +561,12 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                             add(no[j]);
                             if edges.d.row(o, y - 1)[k] {
                                 let a = ao[j];
-                                edge[2] = [1.0, z.c[o][j] - zi, a[2], a[3]];
+                                ey[0] = Edge {
+                                    on: 1.0,
+                                    dz: z.c[o][j] - zi,
+                                    s: a[2],
+                                    c: a[3],
+                                };
                             }
                         }
                         if y + 1 < h {
@@ -629,24 +574,24 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                             add(no[j]);
                             if ed_s[k] {
                                 let a = ao[j];
-                                edge[3] = [1.0, zi - z.c[o][j], a[2], a[3]];
+                                ey[1] = Edge {
+                                    on: 1.0,
+                                    dz: zi - z.c[o][j],
+                                    s: a[2],
+                                    c: a[3],
+                                };
                             }
                         }
+                        let loc = Local {
+                            y: yv[k],
+                            shadow: fl[k] & SHADOWED != 0,
+                            sum,
+                            degree: dg[k],
+                            ex,
+                            ey,
+                        };
                         let a = arow[k];
-                        let n = nrow[k];
-                        x.free[l] = true;
-                        (x.p[l], x.q[l]) = (a[0] / a[1], a[2] / a[3]);
-                        (x.u[l], x.v[l]) = (a[1], a[3]);
-                        for c in 0..3 {
-                            x.n[c][l] = n[c];
-                            x.sum[c][l] = sum[c];
-                        }
-                        (x.y[l], x.shadow[l], x.degree[l]) = (yv[k], fl[k] & SHADOWED != 0, dg[k]);
-                        for (lane, f) in x.edge.iter_mut().zip(&edge) {
-                            for (field, &v) in lane.iter_mut().zip(f) {
-                                field[l] = v;
-                            }
-                        }
+                        x.set(l, (a[0] / a[1], a[2] / a[3]), nrow[k], (a[1], a[3]), &loc);
                     }
                     if x.free.iter().any(|&f| f) {
                         let moved = update_lanes(&x, wt);

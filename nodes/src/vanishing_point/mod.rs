@@ -449,7 +449,7 @@ const WEAK_FACTOR: f64 = 0.7;
 /// The scene note of an estimate below [`CONFIDENT`]: which of the
 /// confidence's factors are weak, with their values, and what to do.
 fn low_confidence_note(e: &VpEstimate) -> String {
-    let [strength, spread, significant] = e.factors;
+    let [strength, spread, significant] = e.factors();
     let weakest = strength.min(spread).min(significant);
     let mut why = Vec::new();
     if strength < WEAK_FACTOR || strength == weakest {

@@ -101,15 +101,26 @@ pub struct VpEstimate {
     /// The best that chance gives the winner of the search, in the same
     /// standard deviations: `√(2 ln N)`, N the hypotheses tried.
     pub chance_sigma: f64,
-    /// The confidence's three factors, each in [0, 1]: strength, spread
-    /// (`min(1, spread / FULL_SPREAD)`) and significance.
-    pub factors: [f64; 3],
     /// Number of segments supporting the point.
     pub inliers: usize,
     /// Number of usable segments (long enough, not horizontal or vertical).
     pub usable: usize,
     /// Length-weighted RMS angle between the inliers and the point, in degrees.
     pub rms_deg: f64,
+}
+
+impl VpEstimate {
+    /// The confidence's three factors, each in [0, 1]: the strength
+    /// `1 − exp(−(support / STRENGTH_DIAGONALS)²)`, the spread's
+    /// `min(1, spread / FULL_SPREAD)` and the significance's
+    /// `1 − exp(−(z / chance)²)` (see the module doc).
+    pub fn factors(&self) -> [f64; 3] {
+        [
+            1.0 - (-(self.support / STRENGTH_DIAGONALS).powi(2)).exp(),
+            (self.spread / FULL_SPREAD).min(1.0),
+            1.0 - (-(self.significance.max(0.0) / self.chance_sigma).powi(2)).exp(),
+        ]
+    }
 }
 
 /// Settings of [`robust_vanishing_point`].
@@ -427,19 +438,15 @@ pub fn robust_vanishing_point(
         0.0
     };
     let support = score(&lines, v, tol, gap) / s.diagonal.max(1e-9);
-    let strength = 1.0 - (-(support / STRENGTH_DIAGONALS).powi(2)).exp();
     let sigmas = significance(&lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
     let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
-    let significant = 1.0 - (-(sigmas.max(0.0) / chance_max).powi(2)).exp();
-    let spread_factor = (spread / FULL_SPREAD).min(1.0);
-    Ok(VpEstimate {
+    let mut e = VpEstimate {
         point: v,
-        confidence: (strength * spread_factor * significant).clamp(0.0, 1.0),
+        confidence: 0.0,
         support,
         spread,
         significance: sigmas.min(1e6),
         chance_sigma: chance_max,
-        factors: [strength, spread_factor, significant],
         inliers: inl.len(),
         usable: lines.len(),
         rms_deg: if inlier_len > 0.0 {
@@ -447,7 +454,10 @@ pub fn robust_vanishing_point(
         } else {
             0.0
         },
-    })
+    };
+    let [strength, spread, significant] = e.factors();
+    e.confidence = (strength * spread * significant).clamp(0.0, 1.0);
+    Ok(e)
 }
 
 #[cfg(test)]
