@@ -299,7 +299,7 @@ const PARAMS: &[ParamSpec] = &[
             default: "fast",
             choices: &["fast", "literal"],
         },
-        doc: "fast: coarse-to-fine equivalent of the iteration; literal: n 3×3 mean passes",
+        doc: "fast: coarse-to-fine equivalent of the iteration, within 0.05 of it anywhere and 0.003 on average (per-segment normalised heights); literal: n 3×3 mean passes",
     },
 ];
 

@@ -478,21 +478,25 @@ pub fn smooth_literal(
     let mut scratch = Scratch::default();
     let mut last = converge.map(|_| crop.z.clone());
     let area = (crop.w * crop.h) as u64;
+    // Up to `k` passes from `crop.z` (swapped back in); returns how many ran.
+    let mut run = |crop: &mut Crop, k: usize| {
+        let k = if crop.w * crop.h < SMALL_PIXELS {
+            single(crop, &mut buf, &mut scratch);
+            1
+        } else {
+            let k = fused(crop.w).min(k);
+            passes(crop, k, &mut buf);
+            k
+        };
+        std::mem::swap(&mut crop.z, &mut buf);
+        k
+    };
     let mut i = 0;
     while i < n {
         let step = RENORMALISE_EVERY.min(n - i);
         let mut done = 0;
         while done < step {
-            let k = if crop.w * crop.h < SMALL_PIXELS {
-                single(crop, &mut buf, &mut scratch);
-                1
-            } else {
-                let k = fused(crop.w).min(step - done);
-                passes(crop, k, &mut buf);
-                k
-            };
-            std::mem::swap(&mut crop.z, &mut buf);
-            done += k;
+            done += run(crop, step - done);
         }
         i += step;
         crop.renormalise();
@@ -500,6 +504,14 @@ pub fn smooth_literal(
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
             let change = max_with(prev, &crop.z, |a, b| (a - b).abs());
             if change <= tol {
+                // Converged over an even number of passes, but a segment
+                // two pixels thick is bipartite (each row is computed from
+                // the other only), so its heights alternate between two
+                // shapes pass by pass: land on the parity of `n`.
+                if (n - i) % 2 == 1 {
+                    run(crop, 1);
+                    crop.renormalise();
+                }
                 meter.add(area * (n - i) as u64)?;
                 break;
             }
@@ -612,9 +624,13 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
 /// runs literally (with that early stop) at full resolution. Cost: about
 /// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is (for
 /// segments large enough to coarsen). Tolerance, after per-segment
-/// normalisation, tested against the literal iteration on several scenes and
-/// `n` from 60 to 4 000 (`inflate::tests`): at most 0.025 anywhere and 0.003
-/// on average (observed 0.024 and 0.003).
+/// normalisation, against the literal iteration: at most 0.05 anywhere and
+/// 0.003 on average. Tested (`inflate::tests`) on several scenes from
+/// 150 px to 1 MP and `n` from 60 to 4 000, observed up to 0.026 and 0.003;
+/// measured on the peer scene at 2736×1824 (`n` 1622: 0.044, 0.0016) and at
+/// 20 MP with the default smoothing (`n` 6488: 0.049, 0.0016). The worst
+/// pixels are in narrow segments whose coarsest level is 8–12 px in radius,
+/// where the coarse outline cannot follow the fine one to the pixel.
 pub fn smooth_fast(
     crop: &mut Crop,
     n: usize,
