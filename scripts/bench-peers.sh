@@ -26,8 +26,13 @@ declare -A BENCH=(
 )
 echo "load: $(uptime)"
 for step in "$@"; do
-  for size in 1024x768 5472x3648; do
-    reps=3; [ "$size" = 1024x768 ] && reps=7
+  # The bench's own small size, so the ratios compare the same pixels:
+  # lab_l, albedo, inflate, detail and sfs bench "1MP" at 1024x1024 (the sfs
+  # race's peer energy is that size's), blend and stl at 1024x768.
+  small=1024x1024
+  case "$step" in blend|stl) small=1024x768 ;; esac
+  for size in "$small" 5472x3648; do
+    reps=3; [ "$size" = "$small" ] && reps=7
     case "$step" in sfs|inflate) [ "$size" = 5472x3648 ] && reps=1 ;; esac
     "$VENV/bin/python" "$PEERS/peer_pipeline.py" "$step" --size "$size" --reps "$reps" | tee -a "$out" \
       | "$VENV/bin/python" -c 'import json,sys; d=json.loads(sys.stdin.read().splitlines()[-1]); print("peer", d.get("step"), d.get("size"), d.get("best"), "median %.4f s" % d["median_s"])'
