@@ -656,3 +656,19 @@ fn impossible_relief_sizes_fail_with_one_sentence_and_no_output() {
         assert_no_files(&tmp.path().join("out"));
     }
 }
+
+#[test]
+fn a_point_frame_must_be_a_painting_size() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = bad_graph(
+        tmp.path(),
+        "    nodes: {",
+        "    point_frame: (-3, 1080),\n    nodes: {",
+    );
+    fails(
+        tmp.path(),
+        &["validate", &g],
+        2,
+        &["bad.ron:", "point_frame (-3, 1080)", "pixels from 1 to 1e6"],
+    );
+}

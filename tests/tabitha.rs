@@ -146,3 +146,65 @@ fn planes_left_out_of_the_tree_are_a_warning() {
         common::text(&o).1
     );
 }
+
+/// The graph's points (its V, the plane tree's contacts) are in the pixels of
+/// the 2112×1080 copy it was made on (`point_frame`), so on a copy twice that
+/// size they land in the same places: the scene is the same as on the
+/// original. Without the frame, the V stayed at the same pixel numbers and
+/// the plane tree refused a contact that fell in another segment.
+#[test]
+fn points_follow_another_copy_of_the_painting() {
+    let g = file::load(&common::repo().join("graphs/tabitha.ron")).unwrap();
+    assert_eq!(g.point_frame, Some([2112.0, 1080.0]));
+    let tmp = tempfile::tempdir().unwrap();
+    let img = image::open(common::repo().join("assets/paintings/masolino_tabitha.jpeg"))
+        .unwrap()
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    let big = image::imageops::resize(&img, 2 * w, 2 * h, image::imageops::FilterType::Triangle);
+    let big_path = tmp.path().join("tabitha_2x.png");
+    big.save(&big_path).unwrap();
+    let engine = Engine::new(EngineConfig::default());
+    let run = |binding: Option<&std::path::Path>, scale: f64| {
+        let mut req = Request::new(&g);
+        req.scale = scale;
+        req.targets = vec![
+            port("vp.scene"),
+            port("z_scene.z_scene"),
+            port("labels.labels"),
+        ];
+        if let Some(p) = binding {
+            req.bindings.insert("painting".into(), p.to_path_buf());
+        }
+        let e = engine.evaluate(&req).unwrap();
+        assert!(e.ok(), "{:?}", e.errors());
+        let Some(Value::Scene(s)) = e.value(&g, &port("vp.scene")) else {
+            panic!("no scene")
+        };
+        let Some(Value::Labels(labels)) = e.value(&g, &port("labels.labels")) else {
+            panic!("no labels")
+        };
+        let Some(Value::Height(z)) = e.value(&g, &port("z_scene.z_scene")) else {
+            panic!("no z_scene")
+        };
+        let names = [
+            "background_buildings",
+            "st_peter_left",
+            "portico_floor",
+            "tabitha_bed",
+        ];
+        let medians: Vec<f32> = names.iter().map(|n| median_in(z, labels, n)).collect();
+        (s.vanishing_point, z.size(), medians)
+    };
+    // The same raster size: the original at 0.2, the enlargement at 0.1.
+    let (v1, size1, m1) = run(None, 0.2);
+    let (v2, size2, m2) = run(Some(&big_path), 0.1);
+    assert_eq!(size1, size2);
+    assert!(
+        (v1[0] - v2[0]).hypot(v1[1] - v2[1]) < 0.5,
+        "V {v1:?} on the original, {v2:?} on the enlargement"
+    );
+    for (a, b) in m1.iter().zip(&m2) {
+        assert!((a - b).abs() <= 0.02 * a.abs().max(1.0), "{m1:?} vs {m2:?}");
+    }
+}

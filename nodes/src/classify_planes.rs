@@ -348,9 +348,8 @@ impl Node for ClassifyPlanes {
         for (name, v) in params.map("oblique_vp")? {
             let seg = find_segment(labels, "oblique_vp", name)?;
             if let ParamValue::Point([x, y]) = v {
-                input
-                    .oblique_vp
-                    .insert(seg.label, [x * ctx.scale, y * ctx.scale]);
+                let k = ctx.point_scale(labels.raster.size(), "oblique_vp")?;
+                input.oblique_vp.insert(seg.label, [x * k, y * k]);
             }
         }
         for (name, v) in params.map("oblique_direction_deg")? {

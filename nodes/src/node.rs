@@ -476,6 +476,7 @@ pub struct EvalCtx<'a> {
     cancel: &'a CancelToken,
     progress: &'a (dyn Fn(f32) + Sync),
     content_key: Option<[u8; 32]>,
+    point_frame: Option<[f64; 2]>,
 }
 
 impl<'a> EvalCtx<'a> {
@@ -492,7 +493,48 @@ impl<'a> EvalCtx<'a> {
             cancel,
             progress,
             content_key: None,
+            point_frame: None,
         }
+    }
+
+    /// The same context with the size of the painting (in pixels) that the
+    /// graph's point parameters refer to (the graph's `point_frame`).
+    pub fn with_point_frame(mut self, frame: Option<[f64; 2]>) -> Self {
+        self.point_frame = frame;
+        self
+    }
+
+    /// The factor from point parameters (painting pixels) to the pixels of
+    /// this evaluation's painting raster of `size`. Without a point frame it is
+    /// the preview scale: points are in the pixels of the file itself. With
+    /// one, points are in the pixels of a painting of that size, so they
+    /// follow another copy of the painting (an enlargement, the museum's
+    /// master photograph) as they follow the preview: the factor is the
+    /// raster's width over the frame's. A raster of another shape than the
+    /// frame (more than 1 % and a pixel apart) is an error naming `param`:
+    /// its points would land elsewhere.
+    pub fn point_scale(&self, size: (usize, usize), param: &str) -> Result<f64, NodeError> {
+        let Some([fw, fh]) = self.point_frame else {
+            return Ok(self.scale);
+        };
+        // The raster's height from its width, if it had the frame's shape:
+        // within 1 % and the pixel its rounding may cost.
+        let sx = size.0 as f64 / fw;
+        let want_h = fh * sx;
+        if !sx.is_finite() || sx <= 0.0 || (size.1 as f64 - want_h).abs() > 1.0 + 0.01 * want_h {
+            return Err(param_error(
+                param,
+                format!(
+                    "its points refer to a {fw}×{fh} painting (the graph's point_frame), but \
+                     this painting is {}×{} at scale {}, another shape: they would land \
+                     elsewhere; set point_frame to the size the points were placed on",
+                    (size.0 as f64 / self.scale).round(),
+                    (size.1 as f64 / self.scale).round(),
+                    self.scale
+                ),
+            ));
+        }
+        Ok(sx)
     }
 
     /// The same context carrying the node's own content key (set by the engine).
@@ -801,5 +843,31 @@ pub fn param_error(param: &str, message: impl Into<String>) -> NodeError {
     NodeError::Param {
         param: param.to_string(),
         message: message.into(),
+    }
+}
+
+#[cfg(test)]
+mod point_scale_tests {
+    use super::*;
+
+    #[test]
+    fn points_scale_by_the_preview_or_by_the_point_frame() {
+        let cancel = CancelToken::new();
+        let ctx = EvalCtx::new(0.25, Limits::default(), &cancel, &|_| {});
+        // No frame: the preview scale, whatever the raster.
+        assert_eq!(ctx.point_scale((50, 25), "point").unwrap(), 0.25);
+        // A frame of 100×50: a 200×100 copy previewed at ¼ is 50×25 pixels.
+        let ctx = ctx.with_point_frame(Some([100.0, 50.0]));
+        assert_eq!(ctx.point_scale((50, 25), "point").unwrap(), 0.5);
+        assert_eq!(ctx.point_scale((25, 12), "point").unwrap(), 0.25);
+        // Another shape (a crop): refused, naming the parameter and the sizes.
+        let e = ctx
+            .point_scale((50, 40), "contacts")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("contacts") && e.contains("100×50") && e.contains("200×160"),
+            "{e}"
+        );
     }
 }

@@ -515,7 +515,8 @@ impl Node for PlaneTree {
             for (name, v) in params.map(param)? {
                 let seg = find_segment(labels, param, name)?;
                 if let ParamValue::Point([x, y]) = v {
-                    out.insert(seg.label, [x * ctx.scale, y * ctx.scale]);
+                    let k = ctx.point_scale(labels.raster.size(), param)?;
+                    out.insert(seg.label, [x * k, y * k]);
                 }
             }
             Ok(out)

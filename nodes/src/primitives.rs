@@ -409,12 +409,24 @@ impl Node for Primitives {
         ctx: &EvalCtx<'_>,
     ) -> Result<Outputs, NodeError> {
         let labels = inputs.labels("labels")?;
-        let scale = ctx.scale;
         let shapes = resolve(labels, params, "shapes")?;
         let centres = resolve(labels, params, "sphere_centre")?;
         let rims = resolve(labels, params, "sphere_rim")?;
         let axis_a = resolve(labels, params, "cylinder_axis_a")?;
         let axis_b = resolve(labels, params, "cylinder_axis_b")?;
+        // The first point parameter set names the error if the frame does not fit.
+        let scale = match [
+            ("sphere_centre", &centres),
+            ("sphere_rim", &rims),
+            ("cylinder_axis_a", &axis_a),
+            ("cylinder_axis_b", &axis_b),
+        ]
+        .into_iter()
+        .find(|(_, m)| !m.is_empty())
+        {
+            Some((param, _)) => ctx.point_scale(labels.raster.size(), param)?,
+            None => ctx.scale,
+        };
         let name = |l: u32| labels.name_of(l).unwrap_or("?").to_string();
         let mut selected: Vec<u32> = shapes
             .keys()

@@ -571,8 +571,13 @@ impl Node for SnapOutline {
             .map(|s| s.trim().to_string())
             .filter(|s| !s.is_empty())
             .collect();
-        let (labels, report) =
-            snap_labels(doc.as_ref(), &extra, gray, ctx.scale, &frozen, &p, ctx)?;
+        // Polygons follow the SVG's frame when there is one, else the points'.
+        let scale = if doc.is_none() && !extra.is_empty() {
+            ctx.point_scale(gray.size(), "polygons")?
+        } else {
+            ctx.scale
+        };
+        let (labels, report) = snap_labels(doc.as_ref(), &extra, gray, scale, &frozen, &p, ctx)?;
         let n = labels.segments.len() as i64;
         Ok(Outputs::new(vec![Value::Labels(Arc::new(labels))])
             .with_stat("segments", Stat::Int(n))

@@ -25,6 +25,8 @@ pub struct Settings {
     pub scale: f64,
     /// Decoder limits.
     pub limits: Limits,
+    /// The graph's point frame (what the point parameters' pixels refer to).
+    pub point_frame: Option<[f64; 2]>,
 }
 
 impl Settings {
@@ -32,6 +34,12 @@ impl Settings {
         h.update(&self.scale.to_bits().to_le_bytes());
         h.update(&self.limits.max_pixels.to_le_bytes());
         h.update(&self.limits.max_alloc_bytes.to_le_bytes());
+        // Only when set, so graphs without one keep their keys.
+        if let Some([w, h2]) = self.point_frame {
+            h.update(b"point_frame\0");
+            h.update(&w.to_bits().to_le_bytes());
+            h.update(&h2.to_bits().to_le_bytes());
+        }
     }
 }
 
@@ -95,6 +103,7 @@ mod tests {
     fn settings() -> Settings {
         Settings {
             scale: 1.0,
+            point_frame: None,
             limits: Limits::default(),
         }
     }
@@ -131,6 +140,11 @@ mod tests {
             ..settings()
         };
         assert_ne!(k, node_key(def, &params, &[Some((up, 0))], &[], &half));
+        let framed = Settings {
+            point_frame: Some([2112.0, 1080.0]),
+            ..settings()
+        };
+        assert_ne!(k, node_key(def, &params, &[Some((up, 0))], &[], &framed));
     }
 
     #[test]

@@ -367,6 +367,7 @@ impl Engine {
         let settings = Settings {
             scale: req.scale,
             limits: self.config.limits,
+            point_frame: graph.point_frame,
         };
 
         // Phase 1: keys, in topological order.
@@ -669,7 +670,8 @@ impl Engine {
         // The node's own key hashes the whole upstream graph: export nodes write it
         // into their files (e.g. the STL header) for traceability.
         let ctx = EvalCtx::new(req.scale, self.config.limits, &req.cancel, &progress)
-            .with_content_key(key.0);
+            .with_content_key(key.0)
+            .with_point_frame(req.graph.point_frame);
         let def = p.def;
         let result = catch_unwind(AssertUnwindSafe(|| {
             def.eval(

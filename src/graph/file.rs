@@ -34,6 +34,9 @@ struct GraphDto {
     description: String,
     #[serde(default)]
     inputs: BTreeMap<String, String>,
+    /// `(0, 0)` (the default) for none: RON would want `Some(...)` for an `Option`.
+    #[serde(default)]
+    point_frame: (f64, f64),
     nodes: BTreeMap<String, NodeDto>,
     #[serde(default)]
     links: Vec<(String, String)>,
@@ -136,9 +139,26 @@ pub fn from_str_with(
             loc.key("version", 0).or_else(|| text.find("version")),
         ));
     }
+    let (w, h) = dto.point_frame;
+    let unset = w == 0.0 && h == 0.0;
+    let size = |v: f64| (1.0..=1e6).contains(&v);
+    let valid = unset || (size(w) && size(h));
+    if !valid {
+        return Err(with_pos(
+            GraphError::new(
+                None,
+                format!(
+                    "point_frame ({w}, {h}) is not a painting size: width and height must be \
+                     pixels from 1 to 1e6 (or both 0 for none)"
+                ),
+            ),
+            text.find("point_frame"),
+        ));
+    }
     let mut graph = Graph {
         description: dto.description,
         inputs: dto.inputs,
+        point_frame: (!unset).then_some([w, h]),
         base_dir: base_dir.to_path_buf(),
         registry,
         ..Graph::default()
@@ -287,6 +307,9 @@ pub fn to_string(g: &Graph) -> String {
             let _ = writeln!(s, "        {}: {},", string_text(k), string_text(v));
         }
         s.push_str("    },\n");
+    }
+    if let Some([w, h]) = g.point_frame {
+        let _ = writeln!(s, "    point_frame: ({w}, {h}),");
     }
     s.push_str("    nodes: {\n");
     for (id, n) in &g.nodes {

@@ -87,6 +87,11 @@ pub struct Graph {
     pub description: String,
     /// Named inputs → default path (relative to the graph file; empty: must be bound).
     pub inputs: BTreeMap<String, String>,
+    /// The size `(w, h)` of the painting, in pixels, that the point parameters
+    /// refer to. With it, points follow another copy of the painting (an
+    /// enlargement, a master photograph) as they follow the preview scale;
+    /// without it they are in the pixels of whatever file the graph runs on.
+    pub point_frame: Option<[f64; 2]>,
     /// Node instances by id.
     pub nodes: BTreeMap<String, NodeInstance>,
     /// Links, kept sorted.

@@ -1007,7 +1007,11 @@ impl Node for Sfs {
             labels,
             params.map("segments")?,
             params.map("marks")?,
-            ctx.scale,
+            if params.map("marks")?.is_empty() {
+                ctx.scale
+            } else {
+                ctx.point_scale(labels.raster.size(), "marks")?
+            },
         )?;
         let zr_owned;
         let z_rough: &Raster<f32> = match inputs.height_opt("z_rough")? {

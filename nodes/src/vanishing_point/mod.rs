@@ -361,7 +361,8 @@ impl Node for VanishingPoint {
         let mut stats = Vec::new();
         let mode = params.text("mode")?;
         let scene = if mode == "lines" {
-            let painting = (size.0 as f64 / ctx.scale, size.1 as f64 / ctx.scale);
+            let k = ctx.point_scale(size, "lines")?;
+            let painting = (size.0 as f64 / k, size.1 as f64 / k);
             let (v, miss) = drawn_meeting_point(params.points("lines")?, painting)?;
             let rms = (miss.iter().map(|m| m * m).sum::<f64>() / miss.len() as f64).sqrt();
             let (worst, max) = miss
@@ -371,7 +372,7 @@ impl Node for VanishingPoint {
             stats.push(("drawn_lines", Stat::Int(miss.len() as i64)));
             stats.push(("rms_miss_px", Stat::Float(rms)));
             stats.push(("max_miss_px", Stat::Float(max)));
-            let mut scene = Scene::new(size, [v[0] * ctx.scale, v[1] * ctx.scale], 1.0);
+            let mut scene = Scene::new(size, [v[0] * k, v[1] * k], 1.0);
             scene.notes.push(format!(
                 "vanishing point where {} drawn lines meet, at ({:.1}, {:.1}) painting px: they \
                  miss it by {rms:.1} px RMS, line {} most ({max:.1} px)",
@@ -383,7 +384,8 @@ impl Node for VanishingPoint {
             scene
         } else if mode == "manual" {
             let [x, y] = params.point("point")?;
-            let mut scene = Scene::new(size, [x * ctx.scale, y * ctx.scale], 1.0);
+            let k = ctx.point_scale(size, "point")?;
+            let mut scene = Scene::new(size, [x * k, y * k], 1.0);
             scene.notes.push(format!(
                 "vanishing point set by hand at ({x}, {y}) painting px"
             ));
