@@ -203,6 +203,19 @@ fn preview_vs_full(arm: f64, tol: f64) {
     }
 }
 
+/// The largest and the mean |fast − literal| after `n` passes.
+fn fast_vs_literal(labels: &Labels, n: usize) -> (f64, f64) {
+    let fast = ctx_run(|ctx| z_rough_iterations(labels, n, Method::Fast, ctx)).unwrap();
+    let lit = ctx_run(|ctx| z_rough_iterations(labels, n, Method::Literal, ctx)).unwrap();
+    let (mut worst, mut sum) = (0f64, 0f64);
+    for (a, b) in fast.data().iter().zip(lit.data()) {
+        let d = f64::from((a - b).abs());
+        worst = worst.max(d);
+        sum += d;
+    }
+    (worst, sum / fast.len() as f64)
+}
+
 #[test]
 fn fast_matches_the_literal_iteration() {
     let cases = [
@@ -228,15 +241,7 @@ fn fast_matches_the_literal_iteration() {
     ];
     for (name, labels, ns) in cases {
         for &n in ns {
-            let fast = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Fast, ctx)).unwrap();
-            let lit = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Literal, ctx)).unwrap();
-            let (mut worst, mut sum) = (0f64, 0f64);
-            for (a, b) in fast.data().iter().zip(lit.data()) {
-                let d = f64::from((a - b).abs());
-                worst = worst.max(d);
-                sum += d;
-            }
-            let mean = sum / fast.len() as f64;
+            let (worst, mean) = fast_vs_literal(&labels, n);
             eprintln!("{name} n={n}: max {worst:.4} mean {mean:.5}");
             assert!(
                 worst <= 0.05 && mean <= 0.003,
@@ -365,14 +370,7 @@ fn two_pixel_thick_segments_end_on_the_parity_of_the_pass_count() {
         _ => 0,
     }));
     for n in [405, 404, 97] {
-        let fast = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Fast, ctx)).unwrap();
-        let lit = ctx_run(|ctx| z_rough_iterations(&labels, n, Method::Literal, ctx)).unwrap();
-        let worst = fast
-            .data()
-            .iter()
-            .zip(lit.data())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0f32, f32::max);
+        let (worst, _) = fast_vs_literal(&labels, n);
         assert!(worst < 1e-4, "n = {n}: fast and literal differ by {worst}");
     }
 }

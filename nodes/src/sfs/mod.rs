@@ -1003,16 +1003,13 @@ impl Node for Sfs {
                 ),
             ));
         }
-        let jobs = jobs_from_params(
-            labels,
-            params.map("segments")?,
-            params.map("marks")?,
-            if params.map("marks")?.is_empty() {
-                ctx.scale
-            } else {
-                ctx.point_scale(labels.raster.size(), "marks")?
-            },
-        )?;
+        let marks = params.map("marks")?;
+        let point_scale = if marks.is_empty() {
+            ctx.scale
+        } else {
+            ctx.point_scale(labels.raster.size(), "marks")?
+        };
+        let jobs = jobs_from_params(labels, params.map("segments")?, marks, point_scale)?;
         let zr_owned;
         let z_rough: &Raster<f32> = match inputs.height_opt("z_rough")? {
             Some(z) => {
