@@ -48,7 +48,7 @@
 //! `tolerance_deg` per outer iteration): a second or two for a 200 px
 //! segment, 4–6 s for the four objects of a 1368×912 preview; a larger
 //! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
-//! Mode `paper` takes a quarter of a second on that preview.
+//! Mode `paper` takes about a tenth of a second on that preview.
 
 pub mod coupled;
 pub mod heights;
@@ -413,6 +413,7 @@ pub fn solve_segment(
             &mut n,
             lam,
             light,
+            paper::MG_TOLERANCE,
             max,
             in_d,
             // Progress (and cancellation) before every CG iteration.
@@ -872,7 +873,7 @@ const PARAMS: &[ParamSpec] = &[
             unit: "deg",
         },
         doc: "coupled: stop when the mean change of the normals over one outer iteration is \
-              below this (paper solves to a relative residual of 1e-6)",
+              below this (paper solves to a relative residual of 1e-4)",
     },
 ];
 

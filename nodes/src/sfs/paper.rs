@@ -200,18 +200,27 @@ pub struct MultigridReport {
     pub change_deg: f64,
 }
 
-/// Relative residual at which a component's solve stops.
-pub const MG_TOLERANCE: f64 = 1e-6;
+/// Relative residual (`‖b − A u‖ ≤ tol·‖b‖`) at which a component's solve
+/// stops. At 1e-4 the normalised normals are within 0.014° on average and
+/// 0.07° at worst of a 1e-8 solve on a 1600 px sphere (0.006° and 0.04° at
+/// 1200 px under a 45° light), where the `f32` rounding floor of the
+/// comparison is ~0.005° and 0.03°: far below the paper's own bias
+/// (degrees) and what a preview's resolution costs. 1e-6 took a third more
+/// CG iterations, a quarter more time on a 20 MP painting (DECISIONS.md).
+pub const MG_TOLERANCE: f64 = 1e-4;
 
 /// The minimiser of Eq. 11 under the fixed pixels of `field`, by multigrid
 /// (see the module doc); `n` holds the fixed normals and the start, and
-/// receives the solution. At most `max_iterations` CG iterations per
-/// component; `check` runs before each (progress, cancellation).
+/// receives the solution. Each component stops at the relative residual
+/// `tol` ([`MG_TOLERANCE`] in the node) or after `max_iterations` CG
+/// iterations; `check` runs before each (progress, cancellation).
+#[allow(clippy::too_many_arguments)]
 pub fn solve_multigrid(
     field: &Field,
     n: &mut Split<[f32; 3]>,
     lambda: f32,
     light: [f32; 3],
+    tol: f64,
     max_iterations: usize,
     in_d_count: usize,
     mut check: impl FnMut(usize) -> Result<(), NodeError>,
@@ -291,7 +300,7 @@ pub fn solve_multigrid(
             }
         }
         let mg = if comp == 0 { &mut along } else { &mut across };
-        let r = mg.solve(&b, &mut u[comp], MG_TOLERANCE, max_iterations, &mut check)?;
+        let r = mg.solve(&b, &mut u[comp], tol, max_iterations, &mut check)?;
         rep.iterations += r.iterations;
         rep.relative_residual = rep.relative_residual.max(r.relative_residual);
     }

@@ -676,8 +676,17 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
     )
     .unwrap();
     let mut mg = start.clone();
-    let rep = paper::solve_multigrid(&prep.field, &mut mg, lam, case.light, 200, in_d, |_| Ok(()))
-        .unwrap();
+    let rep = paper::solve_multigrid(
+        &prep.field,
+        &mut mg,
+        lam,
+        case.light,
+        paper::MG_TOLERANCE,
+        200,
+        in_d,
+        |_| Ok(()),
+    )
+    .unwrap();
     let (mut worst, mut sum) = (0f64, 0f64);
     for (a, b) in sor.to_row_major().iter().zip(mg.to_row_major()) {
         let d = angle(paper::normalise(*a), paper::normalise(b));
@@ -696,4 +705,48 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
         "{rep:?} vs {sweeps}"
     );
     assert!(mean < 0.01 && worst < 0.1, "mean {mean}° worst {worst}°");
+}
+
+/// The paper mode's stopping residual ([`paper::MG_TOLERANCE`]) leaves the
+/// normalised normals within a tenth of a degree of the exact minimiser on a
+/// sphere much larger than the tests' others (400 px, light 45° off axis),
+/// in fewer CG iterations than a tight solve.
+#[test]
+fn the_paper_stop_is_within_a_tenth_of_a_degree_of_the_exact_minimiser() {
+    let size = 400;
+    let case = sphere_case(size, size as f64 * 0.44, light_deg(45.0, 30.0));
+    let zr = z_rough_of(&case.labels);
+    let (lev, _) = segment_level(&case.y, &case.labels, &zr, 1, [0, 0, size, size], 1);
+    let prep = prepare(&lev, case.light, Shape::Convex, 0.999, &[]).unwrap();
+    let radius = lev.radius.max(0.5);
+    let z0: Vec<f32> = lev.z_rough.iter().map(|&v| v * radius).collect();
+    let pq = gradients_from_heights(lev.w, lev.h, &lev.in_d, &z0);
+    let start = state_from(&lev, &prep.sets, &pq).n;
+    let lam = (DEFAULT_LAMBDA * (f64::from(radius) / 100.0).powi(2)) as f32;
+    let in_d = lev.count();
+    let solve = |tol: f64| {
+        let mut n = start.clone();
+        let rep =
+            paper::solve_multigrid(&prep.field, &mut n, lam, case.light, tol, 400, in_d, |_| {
+                Ok(())
+            })
+            .unwrap();
+        assert!(rep.relative_residual <= tol, "{rep:?}");
+        (rep.iterations, n.to_row_major())
+    };
+    let (it_exact, exact) = solve(1e-8);
+    let (it, n) = solve(paper::MG_TOLERANCE);
+    let (mut worst, mut sum) = (0f64, 0f64);
+    for (a, b) in exact.iter().zip(&n) {
+        let d = angle(paper::normalise(*a), paper::normalise(*b));
+        worst = worst.max(d);
+        sum += d;
+    }
+    let mean = sum / in_d as f64;
+    eprintln!(
+        "paper stop: {it} CG iterations against {it_exact} at 1e-8; normals {mean:.4}° on \
+         average, {worst:.3}° at most from the exact minimiser"
+    );
+    assert!(mean < 0.02 && worst < 0.1, "mean {mean}° worst {worst}°");
+    assert!(it < it_exact, "{it} against {it_exact}");
 }
