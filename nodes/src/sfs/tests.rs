@@ -647,14 +647,20 @@ fn progress_runs_every_iteration_and_cancelling_mid_solve_stops_at_once() {
     }
 }
 
-/// The multigrid solve of mode `paper` and the literal SOR iteration, run to
-/// a tight tolerance, reach the same normals (they solve one linear system);
-/// multigrid in a few dozen CG iterations, SOR in hundreds of sweeps.
-#[test]
-fn paper_multigrid_reaches_the_normals_of_converged_sor() {
-    let case = sphere_case(64, 64.0 * 0.44, light_deg(30.0, 30.0));
+/// A sphere's paper-mode system as the node sets it up: the prepared field,
+/// the normals of Z_rough to start from, the per-pair λ and the count of D.
+struct PaperStart {
+    case: Case,
+    prep: Prepared,
+    start: Split<[f32; 3]>,
+    lam: f32,
+    in_d: usize,
+}
+
+fn paper_start(size: usize, light: [f32; 3]) -> PaperStart {
+    let case = sphere_case(size, size as f64 * 0.44, light);
     let zr = z_rough_of(&case.labels);
-    let (lev, _) = segment_level(&case.y, &case.labels, &zr, 1, [0, 0, 64, 64], 1);
+    let (lev, _) = segment_level(&case.y, &case.labels, &zr, 1, [0, 0, size, size], 1);
     let prep = prepare(&lev, case.light, Shape::Convex, 0.999, &[]).unwrap();
     let radius = lev.radius.max(0.5);
     let z0: Vec<f32> = lev.z_rough.iter().map(|&v| v * radius).collect();
@@ -662,6 +668,29 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
     let start = state_from(&lev, &prep.sets, &pq).n;
     let lam = (DEFAULT_LAMBDA * (f64::from(radius) / 100.0).powi(2)) as f32;
     let in_d = lev.count();
+    PaperStart {
+        case,
+        prep,
+        start,
+        lam,
+        in_d,
+    }
+}
+
+/// The multigrid solve of mode `paper` and the literal SOR iteration, run to
+/// a tight tolerance, reach the same normals (they solve one linear system);
+/// multigrid in about a dozen CG iterations, SOR in thousands of sweeps (it
+/// runs to its cap of 20 000 here: a mean change of 1e-6° per sweep is about
+/// the rounding of its `f32` normals, 6e-6°).
+#[test]
+fn paper_multigrid_reaches_the_normals_of_converged_sor() {
+    let PaperStart {
+        case,
+        prep,
+        start,
+        lam,
+        in_d,
+    } = paper_start(64, light_deg(30.0, 30.0));
 
     let mut sor = start.clone();
     let (sweeps, _) = paper::solve(
@@ -693,7 +722,7 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
         worst = worst.max(d);
         sum += d;
     }
-    let mean = sum / (lev.w * lev.h) as f64;
+    let mean = sum / (start.w * start.h) as f64;
     eprintln!(
         "paper: SOR {sweeps} sweeps, multigrid {} CG iterations (residual {:.1e}); normals differ \
          by {mean:.4}° on average, {worst:.3}° at most",
@@ -713,17 +742,13 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
 /// in fewer CG iterations than a tight solve.
 #[test]
 fn the_paper_stop_is_within_a_tenth_of_a_degree_of_the_exact_minimiser() {
-    let size = 400;
-    let case = sphere_case(size, size as f64 * 0.44, light_deg(45.0, 30.0));
-    let zr = z_rough_of(&case.labels);
-    let (lev, _) = segment_level(&case.y, &case.labels, &zr, 1, [0, 0, size, size], 1);
-    let prep = prepare(&lev, case.light, Shape::Convex, 0.999, &[]).unwrap();
-    let radius = lev.radius.max(0.5);
-    let z0: Vec<f32> = lev.z_rough.iter().map(|&v| v * radius).collect();
-    let pq = gradients_from_heights(lev.w, lev.h, &lev.in_d, &z0);
-    let start = state_from(&lev, &prep.sets, &pq).n;
-    let lam = (DEFAULT_LAMBDA * (f64::from(radius) / 100.0).powi(2)) as f32;
-    let in_d = lev.count();
+    let PaperStart {
+        case,
+        prep,
+        start,
+        lam,
+        in_d,
+    } = paper_start(400, light_deg(45.0, 30.0));
     let solve = |tol: f64| {
         let mut n = start.clone();
         let rep =
