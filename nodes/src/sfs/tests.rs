@@ -677,6 +677,38 @@ fn paper_start(size: usize, light: [f32; 3]) -> PaperStart {
     }
 }
 
+impl PaperStart {
+    /// The multigrid solve from the start, stopped at `tol`.
+    fn multigrid(&self, tol: f64, max: usize) -> (paper::MultigridReport, Split<[f32; 3]>) {
+        let mut n = self.start.clone();
+        let light = self.case.light;
+        let rep = paper::solve_multigrid(
+            &self.prep.field,
+            &mut n,
+            self.lam,
+            light,
+            tol,
+            max,
+            self.in_d,
+            |_| Ok(()),
+        )
+        .unwrap();
+        (rep, n)
+    }
+}
+
+/// Mean (over `count` pixels) and largest angle between two sets of
+/// normals, each normalised first, in degrees.
+fn normal_gap(a: &Split<[f32; 3]>, b: &Split<[f32; 3]>, count: usize) -> (f64, f64) {
+    let (mut worst, mut sum) = (0f64, 0f64);
+    for (a, b) in a.to_row_major().iter().zip(b.to_row_major()) {
+        let d = angle(paper::normalise(*a), paper::normalise(b));
+        worst = worst.max(d);
+        sum += d;
+    }
+    (sum / count as f64, worst)
+}
+
 /// The multigrid solve of mode `paper` and the literal SOR iteration, run to
 /// a tight tolerance, reach the same normals (they solve one linear system);
 /// multigrid in about a dozen CG iterations, SOR in thousands of sweeps (it
@@ -684,45 +716,21 @@ fn paper_start(size: usize, light: [f32; 3]) -> PaperStart {
 /// the rounding of its `f32` normals, 6e-6°).
 #[test]
 fn paper_multigrid_reaches_the_normals_of_converged_sor() {
-    let PaperStart {
-        case,
-        prep,
-        start,
-        lam,
-        in_d,
-    } = paper_start(64, light_deg(30.0, 30.0));
-
-    let mut sor = start.clone();
+    let ps = paper_start(64, light_deg(30.0, 30.0));
+    let mut sor = ps.start.clone();
     let (sweeps, _) = paper::solve(
-        &prep.field,
+        &ps.prep.field,
         &mut sor,
-        lam,
-        case.light,
+        ps.lam,
+        ps.case.light,
         1e-6,
         20_000,
-        in_d,
+        ps.in_d,
         |_| Ok(()),
     )
     .unwrap();
-    let mut mg = start.clone();
-    let rep = paper::solve_multigrid(
-        &prep.field,
-        &mut mg,
-        lam,
-        case.light,
-        paper::MG_TOLERANCE,
-        200,
-        in_d,
-        |_| Ok(()),
-    )
-    .unwrap();
-    let (mut worst, mut sum) = (0f64, 0f64);
-    for (a, b) in sor.to_row_major().iter().zip(mg.to_row_major()) {
-        let d = angle(paper::normalise(*a), paper::normalise(b));
-        worst = worst.max(d);
-        sum += d;
-    }
-    let mean = sum / (start.w * start.h) as f64;
+    let (rep, mg) = ps.multigrid(paper::MG_TOLERANCE, 200);
+    let (mean, worst) = normal_gap(&sor, &mg, ps.start.w * ps.start.h);
     eprintln!(
         "paper: SOR {sweeps} sweeps, multigrid {} CG iterations (residual {:.1e}); normals differ \
          by {mean:.4}° on average, {worst:.3}° at most",
@@ -742,32 +750,14 @@ fn paper_multigrid_reaches_the_normals_of_converged_sor() {
 /// in fewer CG iterations than a tight solve.
 #[test]
 fn the_paper_stop_is_within_a_tenth_of_a_degree_of_the_exact_minimiser() {
-    let PaperStart {
-        case,
-        prep,
-        start,
-        lam,
-        in_d,
-    } = paper_start(400, light_deg(45.0, 30.0));
-    let solve = |tol: f64| {
-        let mut n = start.clone();
-        let rep =
-            paper::solve_multigrid(&prep.field, &mut n, lam, case.light, tol, 400, in_d, |_| {
-                Ok(())
-            })
-            .unwrap();
-        assert!(rep.relative_residual <= tol, "{rep:?}");
-        (rep.iterations, n.to_row_major())
-    };
-    let (it_exact, exact) = solve(1e-8);
-    let (it, n) = solve(paper::MG_TOLERANCE);
-    let (mut worst, mut sum) = (0f64, 0f64);
-    for (a, b) in exact.iter().zip(&n) {
-        let d = angle(paper::normalise(*a), paper::normalise(*b));
-        worst = worst.max(d);
-        sum += d;
+    let ps = paper_start(400, light_deg(45.0, 30.0));
+    let (rep_exact, exact) = ps.multigrid(1e-8, 400);
+    let (rep, n) = ps.multigrid(paper::MG_TOLERANCE, 400);
+    for (r, tol) in [(&rep_exact, 1e-8), (&rep, paper::MG_TOLERANCE)] {
+        assert!(r.relative_residual <= tol, "{r:?}");
     }
-    let mean = sum / in_d as f64;
+    let (it, it_exact) = (rep.iterations, rep_exact.iterations);
+    let (mean, worst) = normal_gap(&exact, &n, ps.in_d);
     eprintln!(
         "paper stop: {it} CG iterations against {it_exact} at 1e-8; normals {mean:.4}° on \
          average, {worst:.3}° at most from the exact minimiser"
