@@ -439,7 +439,11 @@ pub fn solve_segment(
         let mut b = Split::filled(w, h, 0f32);
         sys.rhs_into(&arc, &mut b);
         let mut z = problem::split_of(w, h, 0.0, &z0);
-        let rep = sys.solve(&b, &mut z, 1e-5, 200, |_| check(0.95))?;
+        // The heights stop where `heights_from_normals` does (1e-4, measured in
+        // its module doc); 1e-5 here took a quarter more iterations for a
+        // height map within one 16-bit step (DECISIONS.md).
+        let ho = heights::HeightsOptions::default();
+        let rep = sys.solve(&b, &mut z, ho.tolerance, ho.max_iterations, |_| check(0.95))?;
         let e16 = sys.energy(&z, &arc);
         stats.push(LevelStats {
             size: (w, h),
