@@ -375,13 +375,10 @@ pub fn solve_segment(
     } else {
         settings.max_levels.max(1)
     };
+    let depth = pyramid_depth(fine.w, fine.h, fine.radius, levels_wanted);
     let mut pyramid = vec![fine];
-    while pyramid.len() < levels_wanted {
-        let last = &pyramid[pyramid.len() - 1];
-        if last.w.min(last.h) / 2 < MIN_LEVEL_SIDE || last.radius / 2.0 < 6.0 {
-            break;
-        }
-        let next = last.coarsen();
+    while pyramid.len() < depth {
+        let next = pyramid[pyramid.len() - 1].coarsen();
         if next.count() == 0 {
             break;
         }
@@ -572,6 +569,20 @@ pub fn solve_segment(
     result.ok_or_else(|| NodeError::Invalid("the pyramid has no level (a bug)".into()))
 }
 
+/// How many levels [`solve_segment`]'s pyramid has for a finest level of
+/// `w × h` pixels and inscribed radius `radius`, at most `wanted`: each
+/// coarser level halves both (rounding the sides up) and is used while the
+/// shorter side keeps [`MIN_LEVEL_SIDE`] pixels and the radius 6. (A level
+/// whose coarsening would be empty ends the pyramid sooner.)
+fn pyramid_depth(mut w: usize, mut h: usize, mut radius: f32, wanted: usize) -> usize {
+    let mut n = 1;
+    while n < wanted && w.min(h) / 2 >= MIN_LEVEL_SIDE && radius / 2.0 >= 6.0 {
+        (w, h, radius) = (w.div_ceil(2), h.div_ceil(2), radius / 2.0);
+        n += 1;
+    }
+    n
+}
+
 /// The finest level of segment `label`: crop with a margin for `levels`.
 pub fn segment_level(
     y: &Raster<f32>,
@@ -713,7 +724,14 @@ pub fn sfs(
             let Some(bbox) = boxes[si] else {
                 return Ok(None);
             };
-            let (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
+            let (mut fine, mut crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
+            // The margin need only serve the levels the pyramid will have
+            // (a smaller crop has no more of them): a small segment's box is
+            // otherwise mostly margin, and every iteration pays for the box.
+            let depth = pyramid_depth(fine.w, fine.h, fine.radius, levels);
+            if depth < levels {
+                (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, depth);
+            }
             let check = |f: f32| {
                 let sum = {
                     let mut d = done
