@@ -583,7 +583,13 @@ fn pyramid_depth(mut w: usize, mut h: usize, mut radius: f32, wanted: usize) -> 
     n
 }
 
-/// The finest level of segment `label`: crop with a margin for `levels`.
+/// The finest level of segment `label`: its bounding box `bbox` cropped
+/// with the margin its pyramid needs for up to `levels` levels (one pixel
+/// outside the segment at the coarsest). The pyramid is built only as deep
+/// as [`pyramid_depth`] allows, so the crop is first taken for `levels` and,
+/// if that is deeper than it will be, taken again with the margin of that
+/// depth (a smaller crop has no more levels): a small segment's box is
+/// otherwise mostly margin, and every iteration pays for the box.
 pub fn segment_level(
     y: &Raster<f32>,
     labels: &Labels,
@@ -591,6 +597,27 @@ pub fn segment_level(
     label: u32,
     bbox: [usize; 4],
     levels: usize,
+) -> (LevelData, [usize; 4]) {
+    let (fine, crop) = crop_level(y, labels, z_rough, label, bbox, levels, None);
+    let depth = pyramid_depth(fine.w, fine.h, fine.radius, levels);
+    if depth < levels {
+        // The inscribed radius is the segment's, whatever the margin.
+        crop_level(y, labels, z_rough, label, bbox, depth, Some(fine.radius))
+    } else {
+        (fine, crop)
+    }
+}
+
+/// [`segment_level`]'s crop with the margin for `levels`; `radius` is the
+/// segment's inscribed radius if already known.
+fn crop_level(
+    y: &Raster<f32>,
+    labels: &Labels,
+    z_rough: &Raster<f32>,
+    label: u32,
+    bbox: [usize; 4],
+    levels: usize,
+    radius: Option<f32>,
 ) -> (LevelData, [usize; 4]) {
     let (iw, ih) = y.size();
     let margin = 1usize << levels.saturating_sub(1).min(10);
@@ -625,7 +652,7 @@ pub fn segment_level(
             }
         }
     }
-    let radius = problem::inscribed_radius(w, h, &in_d);
+    let radius = radius.unwrap_or_else(|| problem::inscribed_radius(w, h, &in_d));
     (
         LevelData {
             w,
@@ -724,14 +751,7 @@ pub fn sfs(
             let Some(bbox) = boxes[si] else {
                 return Ok(None);
             };
-            let (mut fine, mut crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
-            // The margin need only serve the levels the pyramid will have
-            // (a smaller crop has no more of them): a small segment's box is
-            // otherwise mostly margin, and every iteration pays for the box.
-            let depth = pyramid_depth(fine.w, fine.h, fine.radius, levels);
-            if depth < levels {
-                (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, depth);
-            }
+            let (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
             let check = |f: f32| {
                 let sum = {
                     let mut d = done

@@ -681,12 +681,11 @@ impl PaperStart {
     /// The multigrid solve from the start, stopped at `tol`.
     fn multigrid(&self, tol: f64, max: usize) -> (paper::MultigridReport, Split<[f32; 3]>) {
         let mut n = self.start.clone();
-        let light = self.case.light;
         let rep = paper::solve_multigrid(
             &self.prep.field,
             &mut n,
             self.lam,
-            light,
+            self.case.light,
             tol,
             max,
             self.in_d,
