@@ -20,7 +20,8 @@
 //! with `SFS_BENCH_TOL`, `SFS_BENCH_MAX`, `SFS_BENCH_LEVELS` for the solver
 //! and `SFS_BENCH_INIT=paper` to start from the paper mode's answer;
 //! `SFS_BENCH_REPORT=scalegap`: the converged preview against the same scene
-//! solved at twice its resolution, and a looser stop against both),
+//! solved at twice its resolution, and a looser stop against both; the
+//! reference's own stop is `SFS_BENCH_REF_TOL`, default the node's),
 //! `SFS_BENCH_ONLY=1MP` (or `20MP`) to run one size, `SFS_BENCH_GROUP=race`
 //! (or `heights`, `preview`) to run one group and `SFS_OMEGA` to override
 //! the race's over-relaxation.
@@ -603,7 +604,15 @@ fn report_scale_gap(
     let loose = env_or("SFS_BENCH_TOL", 1e-2);
     for lambda in [2.25, 4.0] {
         let s = Settings { lambda, ..d };
-        let (n_conv, t_conv) = solve(y, labels, zr, &s);
+        let (n_conv, t_conv) = solve(
+            y,
+            labels,
+            zr,
+            &Settings {
+                tolerance_deg: env_or("SFS_BENCH_REF_TOL", d.tolerance_deg),
+                ..s
+            },
+        );
         let (n_loose, t_loose) = solve(
             y,
             labels,

@@ -20,10 +20,11 @@
 //!   for bit that of one pixel at a time (tested).
 //! * **z step**: the minimiser over `z` is Eq. 16 for the current normals,
 //!   solved by multigrid-preconditioned CG warm-started from the previous
-//!   `z`, then over-relaxed by [`Z_OMEGA`] (`E` is quadratic in `z`, so for
-//!   `ω < 2` it still never rises).
-//! * **Outer iteration**: one N sweep then a z step; a level stops when the
-//!   mean change of the normals over D in one outer iteration falls below
+//!   `z`.
+//! * **Outer iteration**: one N sweep then a z step, from a point
+//!   extrapolated along the last iteration's move ([`Momentum`]: Nesterov's
+//!   weights, restarted whenever an iteration raises `E`); a level stops when
+//!   the mean change of the normals over D in one outer iteration falls below
 //!   `tolerance_deg`, or after `max_iterations`.
 //!
 //! The driver ([`super::solve_segment`]) runs this coarse to fine.
@@ -44,12 +45,6 @@ pub const MU: f32 = 0.3;
 /// N sweeps per outer iteration (per z step): the outer iterations a level
 /// needs hardly depend on it (the N–z coupling sets the pace), so one.
 const N_SWEEPS: usize = 1;
-
-/// Over-relaxation of the z step: `z ← z + ω (z* − z)`. `E` is quadratic in
-/// `z`, so this lowers it by `1 − (1 − ω)²` of the exact step's decrease —
-/// never raises it for `0 < ω < 2` — and on the 20 MP preview's objects it
-/// takes a fifth fewer outer iterations than the exact step (ω = 1).
-pub const Z_OMEGA: f32 = 1.8;
 
 /// Relative residual of the z step's CG inside the outer iterations. 1e-4
 /// gives the sphere table and the preview's energies of 1e-5 (within
@@ -673,6 +668,8 @@ pub struct LevelReport {
     pub energy: f64,
     /// Final `(data, smoothness, Eq. 16)` sums.
     pub terms: [f64; 3],
+    /// Momentum restarts (iterations that raised `E`).
+    pub restarts: usize,
 }
 
 /// Runs the outer iterations of one level from `st` (whose `z` should already
@@ -691,10 +688,9 @@ pub fn solve_level(
 ) -> Result<LevelReport, NodeError> {
     let (w, h) = (field.y.w, field.y.h);
     let mut b = Split::filled(w, h, 0f32);
-    // The z before each z step, for the over-relaxation.
-    let mut old = Split::filled(w, h, 0f32);
     let mut rep = LevelReport::default();
     let per = 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
+    let mut momentum = Momentum::new(field, st);
     for k in 0..max_outer {
         check(k)?;
         let mut ch = 0.0;
@@ -702,15 +698,7 @@ pub fn solve_level(
             ch += n_sweep(field, edges, st, wt);
         }
         sys.rhs_into(&st.arc, &mut b);
-        for c in 0..2 {
-            old.c[c].copy_from_slice(&st.z.c[c]);
-        }
         let r = sys.solve(&b, &mut st.z, Z_TOL, 30, |_| Ok::<(), NodeError>(()))?;
-        for c in 0..2 {
-            for (z, o) in st.z.c[c].iter_mut().zip(&old.c[c]) {
-                *z = o + Z_OMEGA * (*z - o);
-            }
-        }
         rep.cg += r.iterations;
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;
@@ -718,11 +706,130 @@ pub fn solve_level(
         if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() {
             break;
         }
+        let e = total(energy_terms(field, sys, st, wt.light), wt);
+        momentum.extrapolate(field, st, e);
     }
+    rep.restarts = momentum.restarts;
     let terms = energy_terms(field, sys, st, wt.light);
     rep.terms = terms;
-    rep.energy = terms[0] + f64::from(wt.lambda) * terms[1] + f64::from(wt.mu) * terms[2];
+    rep.energy = total(terms, wt);
     Ok(rep)
+}
+
+/// `E` from its terms.
+fn total(terms: [f64; 3], wt: &Weights) -> f64 {
+    terms[0] + f64::from(wt.lambda) * terms[1] + f64::from(wt.mu) * terms[2]
+}
+
+/// Nesterov momentum on the outer iteration, with adaptive restart.
+///
+/// The outer iteration `T` (an N sweep, then the z step) is a block descent
+/// on `E`; the valley along which normals and heights must move together
+/// makes its plain iterates `x_(k+1) = T(x_k)` crawl: 500–1800 iterations on
+/// every pyramid level of the 20 MP preview's objects. Here each iteration
+/// starts from `y_k = x_k + β_t (x_k − x_(k−1))` instead, in the unknowns
+/// `(p, q, z)` of the free pixels (the gradients clamped to [`P_MAX`]), with
+/// `β_t = (t − 1)/(t + 2)` and `t` the iterations since the last restart;
+/// an iteration that raises `E` restarts (`t = 0`: the next starts from its
+/// own result). The z step is the exact minimiser, not over-relaxed: an
+/// over-relaxed step makes the iteration oscillate, and momentum then
+/// restarts every few iterations. Measured on the preview: 5–11× fewer
+/// iterations on the coarse levels, 2–3× on the finest, at equal or lower
+/// energies (DECISIONS.md).
+struct Momentum {
+    /// `(p, q)` of the last iterate (free pixels; others unused).
+    pq: Split<(f32, f32)>,
+    /// `z` of the last iterate.
+    z: Split<f32>,
+    /// `E` of the last iterate.
+    e: f64,
+    /// Iterations since the last restart.
+    t: usize,
+    /// Restarts so far.
+    restarts: usize,
+}
+
+impl Momentum {
+    fn new(field: &Field, st: &State) -> Self {
+        let mut m = Self {
+            pq: Split::filled(field.y.w, field.y.h, (0.0, 0.0)),
+            z: st.z.clone(),
+            e: f64::INFINITY,
+            t: 0,
+            restarts: 0,
+        };
+        m.remember(field, st);
+        m
+    }
+
+    /// Stores the state's gradients and heights as the last iterate.
+    fn remember(&mut self, field: &Field, st: &State) {
+        let hw = st.arc.hw;
+        for c in 0..2 {
+            self.pq.c[c]
+                .par_chunks_mut(hw)
+                .zip(st.arc.c[c].par_chunks(hw))
+                .zip(field.flags.c[c].par_chunks(hw))
+                .for_each(|((pq, arc), flags)| {
+                    for ((pq, a), f) in pq.iter_mut().zip(arc).zip(flags) {
+                        if f & FREE != 0 {
+                            *pq = (a[0] / a[1], a[2] / a[3]);
+                        }
+                    }
+                });
+            self.z.c[c].copy_from_slice(&st.z.c[c]);
+        }
+    }
+
+    /// Takes the new iterate `st` of energy `e`, remembers it, and moves `st`
+    /// on to the next starting point.
+    fn extrapolate(&mut self, field: &Field, st: &mut State, e: f64) {
+        if e > self.e {
+            self.t = 0;
+            self.restarts += 1;
+        } else {
+            self.t += 1;
+        }
+        self.e = e;
+        let t = self.t as f32;
+        let beta = (t - 1.0).max(0.0) / (t + 2.0);
+        if beta == 0.0 {
+            self.remember(field, st);
+            return;
+        }
+        let hw = st.arc.hw;
+        for c in 0..2 {
+            st.n.c[c]
+                .par_chunks_mut(hw)
+                .zip(st.arc.c[c].par_chunks_mut(hw))
+                .zip(self.pq.c[c].par_chunks_mut(hw))
+                .zip(field.flags.c[c].par_chunks(hw))
+                .for_each(|(((n, arc), pq), flags)| {
+                    for (((n, a), pq), f) in n.iter_mut().zip(arc).zip(pq).zip(flags) {
+                        if f & FREE == 0 {
+                            continue;
+                        }
+                        let (p1, q1) = (a[0] / a[1], a[2] / a[3]);
+                        let (p0, q0) = *pq;
+                        *pq = (p1, q1);
+                        let p = (p1 + beta * (p1 - p0)).clamp(-P_MAX, P_MAX);
+                        let q = (q1 + beta * (q1 - q0)).clamp(-P_MAX, P_MAX);
+                        *n = normal_of(p, q);
+                        *a = arc_of(p, q);
+                    }
+                });
+            st.z.c[c]
+                .par_chunks_mut(hw)
+                .zip(self.z.c[c].par_chunks_mut(hw))
+                .for_each(|(z, z0)| {
+                    for (z, z0) in z.iter_mut().zip(z0) {
+                        let z1 = *z;
+                        *z = z1 + beta * (z1 - *z0);
+                        *z0 = z1;
+                    }
+                });
+        }
+    }
 }
 
 #[cfg(test)]

@@ -46,7 +46,7 @@
 //!
 //! **Cost.** The default mode runs to convergence (mean normal change below
 //! `tolerance_deg` per outer iteration): a second or two for a 200 px
-//! segment, 4–6 s for the four objects of a 1368×912 preview; a larger
+//! segment, about 2 s for the four objects of a 1368×912 preview; a larger
 //! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
 //! Mode `paper` takes about a tenth of a second on that preview.
 
@@ -1145,7 +1145,8 @@ fn stats(out: Outputs, report: &Report, settings: &Settings) -> Outputs {
     let note = match settings.mode {
         Mode::Coupled => {
             "coupled: E = data + λ·smoothness + μ·Eq.16 over unit normals and heights; \
-                          iterations are outer iterations (2 red-black normal sweeps + 1 height solve)"
+                          iterations are outer iterations (a red-black normal sweep and a height solve, \
+                          from a point extrapolated with Nesterov momentum)"
         }
         Mode::Paper => {
             "paper: literal unnormalised Eq. 11 (its per-pixel update as the red-black smoother \
