@@ -18,9 +18,9 @@
 //!   A row's pixels go through it 16 at a time in per-field lane arrays, so
 //!   the divisions and roots run as vector instructions; the result is bit
 //!   for bit that of one pixel at a time (tested).
-//! * **z step**: the minimiser over `z` is Eq. 16 for the current normals,
-//!   solved by multigrid-preconditioned CG warm-started from the previous
-//!   `z`.
+//! * **z step**: towards the minimiser over `z`, Eq. 16 for the current
+//!   normals: [`Z_STEPS`] iterations of multigrid-preconditioned CG from the
+//!   previous `z` (`E` is quadratic in `z`, so a step never raises it).
 //! * **Outer iteration**: one N sweep then a z step, from a point
 //!   extrapolated along the last iteration's move ([`Momentum`]: Nesterov's
 //!   weights, restarted whenever an iteration raises `E`); a level stops when
@@ -46,13 +46,19 @@ pub const MU: f32 = 0.3;
 /// needs hardly depend on it (the N–z coupling sets the pace), so one.
 const N_SWEEPS: usize = 1;
 
-/// Relative residual of the z step's CG inside the outer iterations. 1e-4
-/// gives the sphere table and the preview's energies of 1e-5 (within
-/// 0.05°; energies equal or lower) a quarter sooner; 1e-3 does not: the
-/// normals then follow a z that lags, change less, and the stopping rule
-/// fires early (the frontal sphere's error rises to 1.3°). The output's
-/// final height solve keeps 1e-5.
-pub const Z_TOL: f64 = 1e-4;
+/// The z step is this many iterations of the multigrid-preconditioned CG
+/// (one V-cycle each), not a solve to a tolerance. With momentum one step
+/// takes as many outer iterations as a solve to a relative residual of 1e-4
+/// (the preview's pixel-iterations 50.4 M against 49.3 M, energies within
+/// 0.04 %, the sphere table within 0.15°) at about half the z step's cost.
+/// A CG step never raises `E`, which is quadratic in `z`. (Before momentum
+/// an inexact z step lagged behind the normals and stopped the level early:
+/// at a residual of 1e-3 the frontal sphere's error rose to 1.3°.) The
+/// output's final height solve is to 1e-5.
+pub const Z_STEPS: usize = 1;
+
+/// The z step's CG stops earlier if the relative residual falls below this.
+const Z_TOL: f64 = 1e-4;
 
 /// Halvings tried by the backtracking.
 const HALVINGS: usize = 5;
@@ -698,7 +704,7 @@ pub fn solve_level(
             ch += n_sweep(field, edges, st, wt);
         }
         sys.rhs_into(&st.arc, &mut b);
-        let r = sys.solve(&b, &mut st.z, Z_TOL, 30, |_| Ok::<(), NodeError>(()))?;
+        let r = sys.solve(&b, &mut st.z, Z_TOL, Z_STEPS, |_| Ok::<(), NodeError>(()))?;
         rep.cg += r.iterations;
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;
@@ -731,9 +737,9 @@ fn total(terms: [f64; 3], wt: &Weights) -> f64 {
 /// `(p, q, z)` of the free pixels (the gradients clamped to [`P_MAX`]), with
 /// `β_t = (t − 1)/(t + 2)` and `t` the iterations since the last restart;
 /// an iteration that raises `E` restarts (`t = 0`: the next starts from its
-/// own result). The z step is the exact minimiser, not over-relaxed: an
-/// over-relaxed step makes the iteration oscillate, and momentum then
-/// restarts every few iterations. Measured on the preview: 5–11× fewer
+/// own result). The z step is not over-relaxed: an over-relaxed step
+/// makes the iteration oscillate, and momentum then restarts every few
+/// iterations. Measured on the preview: 5–11× fewer
 /// iterations on the coarse levels, 2–3× on the finest, at equal or lower
 /// energies (DECISIONS.md).
 struct Momentum {

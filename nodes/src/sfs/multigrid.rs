@@ -1467,7 +1467,8 @@ impl Multigrid {
             let (rr, r_parts) = update_zr(alpha, &p_old, &ap, z, &mut r, ns, &mean_r);
             it += 1;
             rnorm = rr.sqrt();
-            if rnorm <= tol * bnorm {
+            // The next direction's V-cycle is wasted after the last iteration.
+            if rnorm <= tol * bnorm || it == max_iterations {
                 break;
             }
             if let Some(ns) = ns {
