@@ -741,31 +741,60 @@ pub fn sfs(
     // deterministic), write them back in job order. Progress is the mean of
     // the jobs' own fractions.
     let done = std::sync::Mutex::new(vec![0f32; jobs.len()]);
-    let solved: Vec<Option<(&Job, SegmentResult)>> = jobs
-        .par_iter()
-        .enumerate()
-        .map(|(ji, job)| -> Result<_, NodeError> {
-            let Some(si) = labels.segments.iter().position(|s| s.label == job.label) else {
-                return Ok(None);
+    let job_boxes: Vec<Option<[usize; 4]>> = jobs
+        .iter()
+        .map(|job| {
+            let si = labels.segments.iter().position(|s| s.label == job.label)?;
+            boxes[si]
+        })
+        .collect();
+    let solve_job = |ji: usize| -> Result<Option<(&Job, SegmentResult)>, NodeError> {
+        let job = &jobs[ji];
+        let Some(bbox) = job_boxes[ji] else {
+            return Ok(None);
+        };
+        let (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
+        let check = |f: f32| {
+            let sum = {
+                let mut d = done
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                d[ji] = f.clamp(0.0, 1.0);
+                d.iter().sum::<f32>()
             };
-            let Some(bbox) = boxes[si] else {
-                return Ok(None);
-            };
-            let (fine, crop) = segment_level(y, labels, z_rough, job.label, bbox, levels);
-            let check = |f: f32| {
-                let sum = {
-                    let mut d = done
-                        .lock()
-                        .unwrap_or_else(std::sync::PoisonError::into_inner);
-                    d[ji] = f.clamp(0.0, 1.0);
-                    d.iter().sum::<f32>()
-                };
-                progress(sum / total)
-            };
-            Ok(Some((
-                job,
-                solve_segment(fine, crop, light, job, settings, &check)?,
-            )))
+            progress(sum / total)
+        };
+        Ok(Some((
+            job,
+            solve_segment(fine, crop, light, job, settings, &check)?,
+        )))
+    };
+    // Largest box first, each thread taking the next when it is free
+    // (a FIFO scope), so that two big segments do not end up on one thread
+    // while the other idles; results go back in job order.
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    order.sort_by_key(|&ji| {
+        std::cmp::Reverse(job_boxes[ji].map_or(0, |b| (b[2] - b[0]) * (b[3] - b[1])))
+    });
+    let slots: Vec<std::sync::Mutex<Option<Result<_, NodeError>>>> =
+        jobs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    rayon::scope_fifo(|sc| {
+        for &ji in &order {
+            let (slot, solve_job) = (&slots[ji], &solve_job);
+            sc.spawn_fifo(move |_| {
+                let r = solve_job(ji);
+                *slot
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(r);
+            });
+        }
+    });
+    let solved: Vec<Option<(&Job, SegmentResult)>> = slots
+        .into_iter()
+        .map(|m| {
+            m.into_inner()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .unwrap_or(Ok(None))
         })
         .collect::<Result<_, _>>()?;
     for (job, res) in solved.into_iter().flatten() {
