@@ -245,6 +245,19 @@ fn sphere_accuracy_under_five_lights() {
     sphere_table(96);
 }
 
+/// Momentum on the outer iteration: the 96 px sphere's finest level takes
+/// 94 outer iterations under frontal light and about 110 at 45° (without it
+/// 211 and 255–377), and the answer is as accurate as the table asks.
+#[test]
+fn momentum_converges_the_sphere_in_about_a_hundred_iterations() {
+    for (t, p, max_err) in [(0.0, 0.0, 1.0), (45.0, 120.0, 10.0)] {
+        let (lit, _, _, it, conv) = sphere_row(96, t, p, Mode::Coupled);
+        eprintln!("θ {t}: {it} fine iterations, lit error {lit:.2}°");
+        assert!(conv && it <= 150, "θ {t}: {it} fine iterations");
+        assert!(lit <= max_err, "θ {t}: lit error {lit:.2}°");
+    }
+}
+
 #[test]
 #[ignore = "long: the same table at 160 px (about 20 s in release, run with --release)"]
 fn sphere_accuracy_160px() {
