@@ -674,8 +674,6 @@ pub struct LevelReport {
     pub energy: f64,
     /// Final `(data, smoothness, Eq. 16)` sums.
     pub terms: [f64; 3],
-    /// Momentum restarts (iterations that raised `E`).
-    pub restarts: usize,
 }
 
 /// Runs the outer iterations of one level from `st` (whose `z` should already
@@ -715,7 +713,6 @@ pub fn solve_level(
         let e = total(energy_terms(field, sys, st, wt.light), wt);
         momentum.extrapolate(field, st, e);
     }
-    rep.restarts = momentum.restarts;
     let terms = energy_terms(field, sys, st, wt.light);
     rep.terms = terms;
     rep.energy = total(terms, wt);
@@ -751,8 +748,6 @@ struct Momentum {
     e: f64,
     /// Iterations since the last restart.
     t: usize,
-    /// Restarts so far.
-    restarts: usize,
 }
 
 impl Momentum {
@@ -762,7 +757,6 @@ impl Momentum {
             z: st.z.clone(),
             e: f64::INFINITY,
             t: 0,
-            restarts: 0,
         };
         m.remember(field, st);
         m
@@ -790,12 +784,7 @@ impl Momentum {
     /// Takes the new iterate `st` of energy `e`, remembers it, and moves `st`
     /// on to the next starting point.
     fn extrapolate(&mut self, field: &Field, st: &mut State, e: f64) {
-        if e > self.e {
-            self.t = 0;
-            self.restarts += 1;
-        } else {
-            self.t += 1;
-        }
+        self.t = if e > self.e { 0 } else { self.t + 1 };
         self.e = e;
         let t = self.t as f32;
         let beta = (t - 1.0).max(0.0) / (t + 2.0);
