@@ -751,34 +751,15 @@ struct Momentum {
 }
 
 impl Momentum {
-    fn new(field: &Field, st: &State) -> Self {
+    fn new(field: &Field, st: &mut State) -> Self {
         let mut m = Self {
             pq: Split::filled(field.y.w, field.y.h, (0.0, 0.0)),
             z: st.z.clone(),
             e: f64::INFINITY,
             t: 0,
         };
-        m.remember(field, st);
+        m.remember(field, st, 0.0);
         m
-    }
-
-    /// Stores the state's gradients and heights as the last iterate.
-    fn remember(&mut self, field: &Field, st: &State) {
-        let hw = st.arc.hw;
-        for c in 0..2 {
-            self.pq.c[c]
-                .par_chunks_mut(hw)
-                .zip(st.arc.c[c].par_chunks(hw))
-                .zip(field.flags.c[c].par_chunks(hw))
-                .for_each(|((pq, arc), flags)| {
-                    for ((pq, a), f) in pq.iter_mut().zip(arc).zip(flags) {
-                        if f & FREE != 0 {
-                            *pq = (a[0] / a[1], a[2] / a[3]);
-                        }
-                    }
-                });
-            self.z.c[c].copy_from_slice(&st.z.c[c]);
-        }
     }
 
     /// Takes the new iterate `st` of energy `e`, remembers it, and moves `st`
@@ -787,11 +768,13 @@ impl Momentum {
         self.t = if e > self.e { 0 } else { self.t + 1 };
         self.e = e;
         let t = self.t as f32;
-        let beta = (t - 1.0).max(0.0) / (t + 2.0);
-        if beta == 0.0 {
-            self.remember(field, st);
-            return;
-        }
+        self.remember(field, st, (t - 1.0).max(0.0) / (t + 2.0));
+    }
+
+    /// Stores the state's gradients and heights as the last iterate and,
+    /// when `beta > 0`, moves the state `beta` times its step from the
+    /// iterate remembered before (with `beta = 0` the state is left as it is).
+    fn remember(&mut self, field: &Field, st: &mut State, beta: f32) {
         let hw = st.arc.hw;
         for c in 0..2 {
             st.n.c[c]
@@ -805,12 +788,13 @@ impl Momentum {
                             continue;
                         }
                         let (p1, q1) = (a[0] / a[1], a[2] / a[3]);
-                        let (p0, q0) = *pq;
-                        *pq = (p1, q1);
-                        let p = (p1 + beta * (p1 - p0)).clamp(-P_MAX, P_MAX);
-                        let q = (q1 + beta * (q1 - q0)).clamp(-P_MAX, P_MAX);
-                        *n = normal_of(p, q);
-                        *a = arc_of(p, q);
+                        let (p0, q0) = std::mem::replace(pq, (p1, q1));
+                        if beta > 0.0 {
+                            let p = (p1 + beta * (p1 - p0)).clamp(-P_MAX, P_MAX);
+                            let q = (q1 + beta * (q1 - q0)).clamp(-P_MAX, P_MAX);
+                            *n = normal_of(p, q);
+                            *a = arc_of(p, q);
+                        }
                     }
                 });
             st.z.c[c]
@@ -819,7 +803,9 @@ impl Momentum {
                 .for_each(|(z, z0)| {
                     for (z, z0) in z.iter_mut().zip(z0) {
                         let z1 = *z;
-                        *z = z1 + beta * (z1 - *z0);
+                        if beta > 0.0 {
+                            *z = z1 + beta * (z1 - *z0);
+                        }
                         *z0 = z1;
                     }
                 });
