@@ -707,7 +707,8 @@ pub fn solve_level(
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;
         // A non-finite change cannot happen with finite inputs; stop rather than loop.
-        if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() {
+        // At the cap too, the level ends on this iterate, not on an extrapolation.
+        if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() || k + 1 == max_outer {
             break;
         }
         let e = total(energy_terms(field, sys, st, wt.light), wt);
