@@ -60,6 +60,20 @@ pub const Z_STEPS: usize = 1;
 /// The z step's CG stops earlier if the relative residual falls below this.
 const Z_TOL: f64 = 1e-4;
 
+/// Momentum's restart test (does `E` rise?) runs every this many outer
+/// iterations: on the preview, every 4th takes as many pixel-iterations as
+/// every one (49.7 M against 50.4 M over both λ, energies within 0.005 %)
+/// and spares three of four energy passes (a tenth of the time); every 8th
+/// takes 51.7 M, and never restarting 385 M (DECISIONS.md).
+const RESTART_CHECK: usize = 4;
+
+/// A trial of the backtracking is accepted if its energy is at most the
+/// pixel's current energy plus this many units of `f32` rounding of its
+/// terms' magnitudes. With 0, a quarter of the updates on the preview failed
+/// the full step by rounding alone (0.05 % with 4); the pixel-iterations
+/// rise by 4 % and the energies end lower or equal (DECISIONS.md).
+const ROUNDING_ULPS: f32 = 4.0;
+
 /// Halvings tried by the backtracking.
 const HALVINGS: usize = 5;
 
@@ -246,6 +260,11 @@ fn newton_step(
         ei += r * r;
     }
     let f0 = rd * rd - 2.0 * lam * ns + wt.mu * ei;
+    // A trial is compared with the energy plus its rounding error: near
+    // convergence a step changes `E` by less than `f32` resolves, and a
+    // quarter of the pixels then failed the comparison by rounding alone and
+    // tried every halving (2.2 trials each on average).
+    let f0 = f0 + ROUNDING_ULPS * f32::EPSILON * (rd * rd + 2.0 * lam * ns.abs() + wt.mu * ei);
     let eps = 1e-9 + 1e-6 * (hpp + hqq);
     let (hpp, hqq) = (hpp + eps, hqq + eps);
     let det = hpp * hqq - hpq * hpq;
@@ -391,9 +410,8 @@ impl Lanes {
 }
 
 /// `update_pixel` (the tests' reference) for every lane of `x`, bit for bit:
-/// the Newton steps and the full-step trials for all lanes at once, then the
-/// backtracking's halvings (the same trial sequence each pixel takes alone)
-/// for the lanes that need them, one at a time.
+/// the Newton steps, then each trial of the backtracking (the same sequence
+/// each pixel takes alone) for all lanes at once, until no lane is left open.
 // The first target the CPU has wins (multiversion checks them in order):
 // the widest comes first.
 #[multiversion::multiversion(targets(
@@ -414,57 +432,48 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
         (dp[l], dq[l], f0[l]) = (a, b, f);
         live[l] = ok && x.free[l];
     }
-    // The full step for every lane at once; most pixels take it.
-    let mut np = [0f32; LANES];
-    let mut nq = [0f32; LANES];
-    let mut nn = [[0f32; LANES]; 3];
-    let mut na = [[0f32; LANES]; 4];
-    let mut take = [false; LANES];
-    let mut open = [false; LANES];
-    for l in 0..LANES {
-        let loc = x.pixel(l).4;
-        np[l] = (x.p[l] + dp[l]).clamp(-P_MAX, P_MAX);
-        nq[l] = (x.q[l] + dq[l]).clamp(-P_MAX, P_MAX);
-        let (e, n, arc) = local_eval(np[l], nq[l], &loc, wt);
-        for c in 0..3 {
-            nn[c][l] = n[c];
-        }
-        for c in 0..4 {
-            na[c][l] = arc[c];
-        }
-        take[l] = live[l] && e <= f0[l];
-        open[l] = live[l] && !take[l];
-    }
+    // The full step, then the halvings, for every lane at once: a quarter
+    // of the lanes need halvings (2.2 on average, measured on the preview),
+    // so a round of them is nearly always needed, and a vector round costs
+    // about what one lane's scalar trial does. A lane takes the first trial
+    // that does not raise its energy, as `update_pixel` does.
     let mut out = [None; LANES];
-    for l in 0..LANES {
-        if take[l] {
-            out[l] = Some(Moved {
-                p: np[l],
-                q: nq[l],
-                n: [nn[0][l], nn[1][l], nn[2][l]],
-                arc: [na[0][l], na[1][l], na[2][l], na[3][l]],
-            });
-        }
-    }
-    // The halvings, one pixel at a time for the few that need them.
-    for l in (0..LANES).filter(|&l| open[l]) {
-        let (p, q, _, _, loc) = x.pixel(l);
-        let mut t = 0.5f32;
-        for _ in 1..HALVINGS {
-            let tp = (p + t * dp[l]).clamp(-P_MAX, P_MAX);
-            let tq = (q + t * dq[l]).clamp(-P_MAX, P_MAX);
-            let (e, n, arc) = local_eval(tp, tq, &loc, wt);
-            if e <= f0[l] {
-                out[l] = Some(Moved {
-                    p: tp,
-                    q: tq,
-                    n,
-                    arc,
-                });
-                break;
+    let mut open = live;
+    let mut t = 1.0f32;
+    for _ in 0..HALVINGS {
+        let mut np = [0f32; LANES];
+        let mut nq = [0f32; LANES];
+        let mut nn = [[0f32; LANES]; 3];
+        let mut na = [[0f32; LANES]; 4];
+        let mut take = [false; LANES];
+        for l in 0..LANES {
+            let loc = x.pixel(l).4;
+            np[l] = (x.p[l] + t * dp[l]).clamp(-P_MAX, P_MAX);
+            nq[l] = (x.q[l] + t * dq[l]).clamp(-P_MAX, P_MAX);
+            let (e, n, arc) = local_eval(np[l], nq[l], &loc, wt);
+            for c in 0..3 {
+                nn[c][l] = n[c];
             }
-            t *= 0.5;
+            for c in 0..4 {
+                na[c][l] = arc[c];
+            }
+            take[l] = open[l] && e <= f0[l];
         }
+        for l in 0..LANES {
+            if take[l] {
+                out[l] = Some(Moved {
+                    p: np[l],
+                    q: nq[l],
+                    n: [nn[0][l], nn[1][l], nn[2][l]],
+                    arc: [na[0][l], na[1][l], na[2][l], na[3][l]],
+                });
+                open[l] = false;
+            }
+        }
+        if !open.iter().any(|&o| o) {
+            break;
+        }
+        t *= 0.5;
     }
     out
 }
@@ -711,7 +720,7 @@ pub fn solve_level(
         if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() || k + 1 == max_outer {
             break;
         }
-        let e = total(energy_terms(field, sys, st, wt.light), wt);
+        let e = (k % RESTART_CHECK == 0).then(|| total(energy_terms(field, sys, st, wt.light), wt));
         momentum.extrapolate(field, st, e);
     }
     let terms = energy_terms(field, sys, st, wt.light);
@@ -734,8 +743,9 @@ fn total(terms: [f64; 3], wt: &Weights) -> f64 {
 /// starts from `y_k = x_k + β_t (x_k − x_(k−1))` instead, in the unknowns
 /// `(p, q, z)` of the free pixels (the gradients clamped to [`P_MAX`]), with
 /// `β_t = (t − 1)/(t + 2)` and `t` the iterations since the last restart;
-/// an iteration that raises `E` restarts (`t = 0`: the next starts from its
-/// own result). The z step is not over-relaxed: an over-relaxed step
+/// `E` is checked every [`RESTART_CHECK`]th iteration, and a rise since the
+/// last check restarts (`t = 0`: the next iteration starts from the
+/// checked iterate itself). The z step is not over-relaxed: an over-relaxed step
 /// makes the iteration oscillate, and momentum then restarts every few
 /// iterations. Measured on the preview: 5–11× fewer
 /// iterations on the coarse levels, 2–3× on the finest, at equal or lower
@@ -745,7 +755,7 @@ struct Momentum {
     pq: Split<(f32, f32)>,
     /// `z` of the last iterate.
     z: Split<f32>,
-    /// `E` of the last iterate.
+    /// `E` at the last check.
     e: f64,
     /// Iterations since the last restart.
     t: usize,
@@ -763,11 +773,17 @@ impl Momentum {
         m
     }
 
-    /// Takes the new iterate `st` of energy `e`, remembers it, and moves `st`
-    /// on to the next starting point.
-    fn extrapolate(&mut self, field: &Field, st: &mut State, e: f64) {
-        self.t = if e > self.e { 0 } else { self.t + 1 };
-        self.e = e;
+    /// Takes the new iterate `st`, of energy `e` when it was computed (every
+    /// [`RESTART_CHECK`]th iteration: it restarts if `E` rose since the last
+    /// check), remembers it, and moves `st` on to the next starting point.
+    fn extrapolate(&mut self, field: &Field, st: &mut State, e: Option<f64>) {
+        match e {
+            Some(e) if e > self.e => self.t = 0,
+            _ => self.t += 1,
+        }
+        if let Some(e) = e {
+            self.e = e;
+        }
         let t = self.t as f32;
         self.remember(field, st, (t - 1.0).max(0.0) / (t + 2.0));
     }
