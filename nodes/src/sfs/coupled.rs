@@ -207,13 +207,20 @@ fn local_eval(p: f32, q: f32, loc: &Local, wt: &Weights) -> (f32, [f32; 3], [f32
     (rd * rd - 2.0 * wt.lambda * ns + wt.mu * ei, n, arc)
 }
 
-/// An accepted update of one pixel: gradient, normal and arcs.
+/// An accepted update of one pixel: normal, arcs (which give the gradient) and its change.
 #[derive(Clone, Copy)]
 struct Moved {
-    p: f32,
-    q: f32,
     n: [f32; 3],
     arc: [f32; 4],
+    /// `|ΔN|` (chord).
+    change: f32,
+}
+
+/// `|a − b|` of two normals.
+#[inline(always)]
+fn chord(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
 /// The Gauss–Newton step of one pixel at gradient `(p, q)`, whose normal
@@ -277,7 +284,8 @@ fn newton_step(
 
 /// Damped Gauss–Newton with backtracking on one pixel at gradient `(p, q)`,
 /// whose normal `n` and arcs' cosines `(u, v)` are given (they are stored);
-/// `None` if no step lowers its part of `E`. One step per visit: a second
+/// `None` if no step lowers its part of `E` (or the accepted one leaves the
+/// gradient as it was, clamped). One step per visit: a second
 /// one changed neither the outer iterations nor the result, and cost a third
 /// of the time. The sweep runs it [`LANES`] pixels at a time
 /// (`update_lanes`, on the same `newton_step` and `local_eval`); this is
@@ -300,13 +308,12 @@ fn update_pixel(
     for _ in 0..HALVINGS {
         let np = (p + t * dp).clamp(-P_MAX, P_MAX);
         let nq = (q + t * dq).clamp(-P_MAX, P_MAX);
-        let (e, n, arc) = local_eval(np, nq, loc, wt);
+        let (e, nn, arc) = local_eval(np, nq, loc, wt);
         if e <= f0 {
-            return Some(Moved {
-                p: np,
-                q: nq,
-                n,
+            return (np != p || nq != q).then(|| Moved {
+                n: nn,
                 arc,
+                change: chord(nn, n),
             });
         }
         t *= 0.5;
@@ -324,11 +331,9 @@ const LANES: usize = 16;
 #[derive(Clone, Copy)]
 struct Lanes {
     free: [bool; LANES],
-    p: [f32; LANES],
-    q: [f32; LANES],
+    /// The arcs `[sin α, cos α, sin β, cos β]`: `p = sin α / cos α`.
+    arc: [[f32; LANES]; 4],
     n: [[f32; LANES]; 3],
-    u: [f32; LANES],
-    v: [f32; LANES],
     y: [f32; LANES],
     shadow: [bool; LANES],
     sum: [[f32; LANES]; 3],
@@ -352,11 +357,8 @@ impl Default for Lanes {
     fn default() -> Self {
         Self {
             free: [false; LANES],
-            p: [0.0; LANES],
-            q: [0.0; LANES],
+            arc: [[0.0; LANES], [1.0; LANES], [0.0; LANES], [1.0; LANES]],
             n: [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
-            u: [1.0; LANES],
-            v: [1.0; LANES],
             y: [0.0; LANES],
             shadow: [false; LANES],
             sum: [[0.0; LANES]; 3],
@@ -371,11 +373,12 @@ impl Lanes {
     #[inline(always)]
     fn pixel(&self, l: usize) -> (f32, f32, [f32; 3], (f32, f32), Local) {
         let e = |k: usize| lane_edge(&self.edge[k], l);
+        let (u, v) = (self.arc[1][l], self.arc[3][l]);
         (
-            self.p[l],
-            self.q[l],
+            self.arc[0][l] / u,
+            self.arc[2][l] / v,
             [self.n[0][l], self.n[1][l], self.n[2][l]],
-            (self.u[l], self.v[l]),
+            (u, v),
             Local {
                 y: self.y[l],
                 shadow: self.shadow[l],
@@ -387,11 +390,13 @@ impl Lanes {
         )
     }
 
-    /// Sets lane `l` to a free pixel.
+    /// Sets lane `l` to a free pixel of arcs `arc` and normal `n`.
     #[inline(always)]
-    fn set(&mut self, l: usize, (p, q): (f32, f32), n: [f32; 3], (u, v): (f32, f32), loc: &Local) {
+    fn set(&mut self, l: usize, arc: [f32; 4], n: [f32; 3], loc: &Local) {
         self.free[l] = true;
-        (self.p[l], self.q[l], self.u[l], self.v[l]) = (p, q, u, v);
+        for (c, &a) in arc.iter().enumerate() {
+            self.arc[c][l] = a;
+        }
         for (c, (&nc, &sc)) in n.iter().zip(&loc.sum).enumerate() {
             self.n[c][l] = nc;
             self.sum[c][l] = sc;
@@ -426,8 +431,12 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
     let mut dq = [0f32; LANES];
     let mut f0 = [0f32; LANES];
     let mut live = [false; LANES];
+    let mut p = [0f32; LANES];
+    let mut q = [0f32; LANES];
     for l in 0..LANES {
-        let (p, q, n, uv, loc) = x.pixel(l);
+        let (pl, ql, n, uv, loc) = x.pixel(l);
+        (p[l], q[l]) = (pl, ql);
+        let (p, q) = (pl, ql);
         let (a, b, f, ok) = newton_step(p, q, n, uv, &loc, wt);
         (dp[l], dq[l], f0[l]) = (a, b, f);
         live[l] = ok && x.free[l];
@@ -446,10 +455,11 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
         let mut nn = [[0f32; LANES]; 3];
         let mut na = [[0f32; LANES]; 4];
         let mut take = [false; LANES];
+        let mut change = [0f32; LANES];
         for l in 0..LANES {
             let loc = x.pixel(l).4;
-            np[l] = (x.p[l] + t * dp[l]).clamp(-P_MAX, P_MAX);
-            nq[l] = (x.q[l] + t * dq[l]).clamp(-P_MAX, P_MAX);
+            np[l] = (p[l] + t * dp[l]).clamp(-P_MAX, P_MAX);
+            nq[l] = (q[l] + t * dq[l]).clamp(-P_MAX, P_MAX);
             let (e, n, arc) = local_eval(np[l], nq[l], &loc, wt);
             for c in 0..3 {
                 nn[c][l] = n[c];
@@ -458,14 +468,14 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
                 na[c][l] = arc[c];
             }
             take[l] = open[l] && e <= f0[l];
+            change[l] = chord(n, [x.n[0][l], x.n[1][l], x.n[2][l]]);
         }
         for l in 0..LANES {
             if take[l] {
-                out[l] = Some(Moved {
-                    p: np[l],
-                    q: nq[l],
+                out[l] = (np[l] != p[l] || nq[l] != q[l]).then(|| Moved {
                     n: [nn[0][l], nn[1][l], nn[2][l]],
                     arc: [na[0][l], na[1][l], na[2][l], na[3][l]],
+                    change: change[l],
                 });
                 open[l] = false;
             }
@@ -600,19 +610,14 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                             ex,
                             ey,
                         };
-                        let a = arow[k];
-                        x.set(l, (a[0] / a[1], a[2] / a[3]), nrow[k], (a[1], a[3]), &loc);
+                        x.set(l, arow[k], nrow[k], &loc);
                     }
                     if x.free.iter().any(|&f| f) {
                         let moved = update_lanes(&x, wt);
                         for (l, k) in (k0..k0 + m).enumerate() {
-                            if let Some(mv) = moved[l]
-                                && (mv.p != x.p[l] || mv.q != x.q[l])
-                            {
-                                let (nn, old) = (mv.n, nrow[k]);
-                                let d = [nn[0] - old[0], nn[1] - old[1], nn[2] - old[2]];
-                                ch += f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
-                                nrow[k] = nn;
+                            if let Some(mv) = moved[l] {
+                                ch += f64::from(mv.change);
+                                nrow[k] = mv.n;
                                 arow[k] = mv.arc;
                             }
                         }
@@ -874,7 +879,7 @@ mod tests {
                 ey,
             };
             if r(0.0, 1.0) < 0.9 {
-                x.set(l, (p, q), normal_of(p, q), (arc[1], arc[3]), &loc);
+                x.set(l, arc, normal_of(p, q), &loc);
             }
         }
         x
@@ -903,8 +908,8 @@ mod tests {
                     (Some(g), Some(w)) => {
                         let bits = |m: Moved| {
                             [
-                                m.p, m.q, m.n[0], m.n[1], m.n[2], m.arc[0], m.arc[1], m.arc[2],
-                                m.arc[3],
+                                m.n[0], m.n[1], m.n[2], m.arc[0], m.arc[1], m.arc[2], m.arc[3],
+                                m.change,
                             ]
                             .map(f32::to_bits)
                         };
@@ -913,8 +918,8 @@ mod tests {
                     }
                     (g, w) => panic!(
                         "case {case} lane {l}: lanes {:?}, pixel {:?}",
-                        g.map(|m| m.p),
-                        w.map(|m| m.p)
+                        g.map(|m| m.arc),
+                        w.map(|m| m.arc)
                     ),
                 }
             }
