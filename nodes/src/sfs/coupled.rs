@@ -805,17 +805,13 @@ impl Momentum {
                 .zip(self.pq.c[c].par_chunks_mut(hw))
                 .zip(field.flags.c[c].par_chunks(hw))
                 .for_each(|(((n, arc), pq), flags)| {
-                    for (((n, a), pq), f) in n.iter_mut().zip(arc).zip(pq).zip(flags) {
-                        if f & FREE == 0 {
-                            continue;
-                        }
-                        let (p1, q1) = (a[0] / a[1], a[2] / a[3]);
-                        let (p0, q0) = std::mem::replace(pq, (p1, q1));
-                        if beta > 0.0 {
-                            let p = (p1 + beta * (p1 - p0)).clamp(-P_MAX, P_MAX);
-                            let q = (q1 + beta * (q1 - q0)).clamp(-P_MAX, P_MAX);
-                            *n = normal_of(p, q);
-                            *a = arc_of(p, q);
+                    if beta > 0.0 {
+                        extrapolate_row(n, arc, pq, flags, beta);
+                    } else {
+                        for ((a, pq), f) in arc.iter().zip(pq).zip(flags) {
+                            if f & FREE != 0 {
+                                *pq = (a[0] / a[1], a[2] / a[3]);
+                            }
                         }
                     }
                 });
@@ -831,6 +827,64 @@ impl Momentum {
                         *z0 = z1;
                     }
                 });
+        }
+    }
+}
+
+/// One row of [`Momentum::remember`] with `beta > 0`: for each free pixel,
+/// `pq ← (p, q)` of its arcs and the state moved to
+/// `(p, q) + beta ((p, q) − pq_old)`, clamped. Sixteen pixels at a time, so
+/// that the divisions and roots run in vector registers.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn extrapolate_row(
+    n: &mut [[f32; 3]],
+    arc: &mut [[f32; 4]],
+    pq: &mut [(f32, f32)],
+    flags: &[u8],
+    beta: f32,
+) {
+    for (((n, arc), pq), flags) in n
+        .chunks_mut(LANES)
+        .zip(arc.chunks_mut(LANES))
+        .zip(pq.chunks_mut(LANES))
+        .zip(flags.chunks(LANES))
+    {
+        let m = n.len();
+        // In planes, over all the lanes (the tail's are inert), so that the
+        // loop is vectorised.
+        let mut a = [[0f32; LANES], [1.0; LANES], [0.0; LANES], [1.0; LANES]];
+        let mut old = [[0f32; LANES]; 2];
+        for l in 0..m {
+            for c in 0..4 {
+                a[c][l] = arc[l][c];
+            }
+            (old[0][l], old[1][l]) = pq[l];
+        }
+        let mut nn = [[0f32; LANES]; 3];
+        let mut na = [[0f32; LANES]; 4];
+        let mut p1 = [[0f32; LANES]; 2];
+        for l in 0..LANES {
+            let (p, q) = (a[0][l] / a[1][l], a[2][l] / a[3][l]);
+            (p1[0][l], p1[1][l]) = (p, q);
+            let p = (p + beta * (p - old[0][l])).clamp(-P_MAX, P_MAX);
+            let q = (q + beta * (q - old[1][l])).clamp(-P_MAX, P_MAX);
+            let (n, arc) = (normal_of(p, q), arc_of(p, q));
+            for c in 0..3 {
+                nn[c][l] = n[c];
+            }
+            for c in 0..4 {
+                na[c][l] = arc[c];
+            }
+        }
+        for l in 0..m {
+            if flags[l] & FREE != 0 {
+                pq[l] = (p1[0][l], p1[1][l]);
+                n[l] = [nn[0][l], nn[1][l], nn[2][l]];
+                arc[l] = [na[0][l], na[1][l], na[2][l], na[3][l]];
+            }
         }
     }
 }
