@@ -529,6 +529,14 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                 let er_s = edges.r.row(c, y);
                 let er_o = edges.r.row(o, y);
                 let ed_s = edges.d.row(c, y);
+                // The other colour's rows above and below: heights, normals,
+                // arcs (and, above, its down edges).
+                let rows = |y: usize| {
+                    let r = y * hw..(y + 1) * hw;
+                    (z.row(o, y), &no[r.clone()], &ao[r])
+                };
+                let up = (y > 0).then(|| (rows(y - 1), edges.d.row(o, y - 1)));
+                let down = (y + 1 < h).then(|| rows(y + 1));
                 let mut ch = 0.0f64;
                 // One set of lanes per row: each chunk clears `free` and
                 // writes every field of its free lanes; the other lanes keep
@@ -576,27 +584,25 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                                 };
                             }
                         }
-                        if y > 0 {
-                            let j = (y - 1) * hw + k;
-                            add(no[j]);
-                            if edges.d.row(o, y - 1)[k] {
-                                let a = ao[j];
+                        if let Some(((zu, nu, au), eu)) = up {
+                            add(nu[k]);
+                            if eu[k] {
+                                let a = au[k];
                                 ey[0] = Edge {
                                     on: 1.0,
-                                    dz: z.c[o][j] - zi,
+                                    dz: zu[k] - zi,
                                     s: a[2],
                                     c: a[3],
                                 };
                             }
                         }
-                        if y + 1 < h {
-                            let j = (y + 1) * hw + k;
-                            add(no[j]);
+                        if let Some((zd, nd, ad)) = down {
+                            add(nd[k]);
                             if ed_s[k] {
-                                let a = ao[j];
+                                let a = ad[k];
                                 ey[1] = Edge {
                                     on: 1.0,
-                                    dz: zi - z.c[o][j],
+                                    dz: zi - zd[k],
                                     s: a[2],
                                     c: a[3],
                                 };
