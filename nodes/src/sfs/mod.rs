@@ -50,6 +50,7 @@
 //! `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
 //! Mode `paper` takes about a tenth of a second on that preview.
 
+pub mod coarsest;
 pub mod coupled;
 pub mod heights;
 pub mod multigrid;

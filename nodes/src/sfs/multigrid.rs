@@ -41,6 +41,7 @@
 
 use rayon::prelude::*;
 
+use super::coarsest::Coarsest;
 use super::split::{Split, rows_per_task, shift};
 
 /// Stop coarsening below this many cells.
@@ -1134,6 +1135,8 @@ pub struct Multigrid {
     fine: Fine,
     coarse: Vec<Level>,
     work: Vec<Work>,
+    /// The exact solve of the coarsest level (when it is a coarse level).
+    coarsest: Option<Coarsest>,
 }
 
 /// How a solve went.
@@ -1212,7 +1215,9 @@ fn update_zr(
 
 /// `x ≈ A⁻¹ b` by one V-cycle from 0 on `op` (red values after the
 /// pre-smoothing kept in `xr`), with the coarser levels `coarse` and their
-/// scratch `work`; with `stats`, the numbers of [`Stats`].
+/// scratch `work`, and the coarsest level's exact solve `exact` (if the
+/// coarsest is a coarse level); with `stats`, the numbers of [`Stats`].
+#[allow(clippy::too_many_arguments)]
 fn cycle<O: Op>(
     op: &O,
     rhs: Rhs,
@@ -1220,6 +1225,7 @@ fn cycle<O: Op>(
     xr: &mut [f32],
     coarse: &[Level],
     work: &mut [Work],
+    exact: Option<&Coarsest>,
     stats: Option<Option<&NullSpace>>,
 ) -> Option<Stats> {
     let Some((next, coarser)) = coarse.split_first() else {
@@ -1239,6 +1245,12 @@ fn cycle<O: Op>(
                 &shifted
             }
         };
+        if let Some(exact) = exact {
+            exact.solve(|xx, y| b.get(xx, y), x);
+            return stats.map(|ns| stats_pass(rhs, x, ns));
+        }
+        // A fine level small enough to be the coarsest: symmetric
+        // Gauss–Seidel from 0.
         x.c.iter_mut()
             .for_each(|v| v.iter_mut().for_each(|x| *x = 0.0));
         let sweeps = 2 * (w + h) + 8;
@@ -1266,6 +1278,7 @@ fn cycle<O: Op>(
         cxr,
         coarser,
         wrest,
+        exact,
         None,
     );
     post_pass(op, rhs, xr, cx, x, stats)
@@ -1294,7 +1307,23 @@ impl Multigrid {
                 }
             })
             .collect();
-        Self { fine, coarse, work }
+        let coarsest = coarse.last().map(|l| {
+            let (w, h) = l.size();
+            let sc = f64::from(l.scale);
+            Coarsest::new(
+                w,
+                h,
+                |x, y| f64::from(l.er.get(x, y)) * sc,
+                |x, y| f64::from(l.ed.get(x, y)) * sc,
+                |x, y| l.mass.as_ref().map_or(0.0, |m| f64::from(m.get(x, y))),
+            )
+        });
+        Self {
+            fine,
+            coarse,
+            work,
+            coarsest,
+        }
     }
 
     /// The finest level.
@@ -1324,6 +1353,7 @@ impl Multigrid {
             xr,
             &self.coarse,
             &mut self.work,
+            self.coarsest.as_ref(),
             stats,
         )
     }
