@@ -620,7 +620,8 @@ impl HeightSystem {
         max_iterations: usize,
         check: impl FnMut(usize) -> Result<(), E>,
     ) -> Result<SolveReport, E> {
-        self.solve_owned(b.clone(), z, tol, max_iterations, check)
+        let b = self.mg.copy_of(b);
+        self.solve_owned(b, z, tol, max_iterations, check)
     }
 
     /// [`HeightSystem::solve`] consuming `b`.

@@ -1137,7 +1137,14 @@ pub struct Multigrid {
     work: Vec<Work>,
     /// The exact solve of the coarsest level (when it is a coarse level).
     coarsest: Option<Coarsest>,
+    /// Fine-level buffers kept between solves (a solve uses five; a fresh
+    /// one costs the kernel's page clearing every time, and the coupled
+    /// mode solves once per outer iteration).
+    pool: Vec<Split<f32>>,
 }
+
+/// Buffers [`Multigrid`] keeps for its next solve.
+const POOL: usize = 5;
 
 /// How a solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -1323,6 +1330,7 @@ impl Multigrid {
             coarse,
             work,
             coarsest,
+            pool: Vec::new(),
         }
     }
 
@@ -1403,7 +1411,41 @@ impl Multigrid {
         check: impl FnMut(usize) -> Result<(), E>,
         ns: Option<&NullSpace>,
     ) -> Result<SolveReport, E> {
-        self.solve_projected_owned(b.clone(), z, tol, max_iterations, check, ns)
+        let b = self.copy_of(b);
+        self.solve_projected_owned(b, z, tol, max_iterations, check, ns)
+    }
+
+    /// A fine-level buffer of zeros (from the pool when it has one).
+    fn buffer(&mut self) -> Split<f32> {
+        match self.pool.pop() {
+            Some(mut v) => {
+                v.c.iter_mut().for_each(|c| c.fill(0.0));
+                v
+            }
+            None => {
+                let (w, h) = self.fine.size();
+                Split::filled(w, h, 0.0)
+            }
+        }
+    }
+
+    /// A copy of the fine-level `b` in a buffer of the pool.
+    pub fn copy_of(&mut self, b: &Split<f32>) -> Split<f32> {
+        let mut v = self.pool.pop().unwrap_or_else(|| b.clone());
+        for (v, b) in v.c.iter_mut().zip(&b.c) {
+            v.copy_from_slice(b);
+        }
+        v
+    }
+
+    /// Returns buffers to the pool.
+    fn recycle<const K: usize>(&mut self, bufs: [Split<f32>; K]) {
+        let size = self.fine.size();
+        for v in bufs {
+            if self.pool.len() < POOL && (v.w, v.h) == size {
+                self.pool.push(v);
+            }
+        }
     }
 
     /// [`Multigrid::solve_projected`] consuming `b` (its storage becomes
@@ -1420,10 +1462,11 @@ impl Multigrid {
         let (w, h) = self.fine.size();
         let bnorm = dot(&b, &b).sqrt();
         if bnorm == 0.0 || w * h == 0 {
+            self.recycle([b]);
             return Ok(SolveReport::default());
         }
         // r = b − A z in place (the same arithmetic as `apply_into` with `b`).
-        let mut ap = Split::filled(w, h, 0f32);
+        let mut ap = self.buffer();
         self.apply_into(z, &mut ap, None);
         for c in 0..2 {
             b.c[c]
@@ -1448,12 +1491,12 @@ impl Multigrid {
         mut check: impl FnMut(usize) -> Result<(), E>,
         ns: Option<&NullSpace>,
     ) -> Result<SolveReport, E> {
-        let (w, h) = self.fine.size();
         if let Some(ns) = ns {
             ns.remove_means(&mut r);
         }
         let mut rnorm = dot(&r, &r).sqrt();
         if rnorm <= tol * bnorm {
+            self.recycle([r, ap]);
             return Ok(SolveReport {
                 iterations: 0,
                 relative_residual: rnorm / bnorm,
@@ -1462,7 +1505,7 @@ impl Multigrid {
         let nc = ns.map_or(0, |n| n.count);
         // The projection of r still to apply, and the mean of s.
         let mut mean_r = vec![0f32; nc];
-        let mut s = Split::filled(w, h, 0f32);
+        let mut s = self.buffer();
         // r·(s − m_s) = r·s − Σ_c m_c Σ_{i∈c} r_i, and the mean m_s.
         let finish = |st: Stats| -> (Vec<f32>, f64) {
             match ns {
@@ -1481,8 +1524,8 @@ impl Multigrid {
             .precondition_rhs(Rhs { b: &r, shift: None }, &mut s, &mut ap.c[0], Some(ns))
             .expect("stats requested");
         let (mut mean_s, mut rs) = finish(st);
-        let mut p_old = Split::filled(w, h, 0f32);
-        let mut p = Split::filled(w, h, 0f32);
+        let mut p_old = self.buffer();
+        let mut p = self.buffer();
         let mut beta = 0f32;
         let mut it = 0;
         while it < max_iterations {
@@ -1516,6 +1559,7 @@ impl Multigrid {
             beta = (rs_new / rs) as f32;
             rs = rs_new;
         }
+        self.recycle([r, ap, s, p_old, p]);
         Ok(SolveReport {
             iterations: it,
             relative_residual: rnorm / bnorm,
