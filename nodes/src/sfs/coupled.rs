@@ -61,11 +61,12 @@ pub const Z_STEPS: usize = 1;
 const Z_TOL: f64 = 1e-4;
 
 /// Momentum's restart test (does `E` rise?) runs every this many outer
-/// iterations: on the preview, every 4th takes as many pixel-iterations as
-/// every one (49.7 M against 50.4 M over both λ, energies within 0.005 %)
-/// and spares three of four energy passes (a tenth of the time); every 8th
-/// takes 51.7 M, and never restarting 385 M (DECISIONS.md).
-const RESTART_CHECK: usize = 4;
+/// iterations. Every 4th took as many pixel-iterations on the preview as
+/// every one and spared three of four energy passes (a tenth of the time),
+/// but an oscillation whose period divides the check's is invisible to it:
+/// the parameter-extremes test's `max_iterations` 10⁶ on the worked example
+/// then never converged (DECISIONS.md). So every one.
+const RESTART_CHECK: usize = 1;
 
 /// A trial of the backtracking is accepted if its energy is at most the
 /// pixel's current energy plus this many units of `f32` rounding of its
