@@ -253,11 +253,8 @@ fn momentum_converges_the_sphere_in_about_a_hundred_iterations() {
     for (t, p, max_err) in [(0.0, 0.0, 1.0), (45.0, 120.0, 10.0)] {
         let (lit, _, _, it, conv) = sphere_row(96, t, p, Mode::Coupled);
         eprintln!("θ {t}: {it} fine iterations, lit error {lit:.2}°");
-        // Measured 112 and 147 (2026-12-23: since trials are compared with
-        // the energy's rounding, steps once refused are taken and the level
-        // ends at a lower energy a few iterations later); 288 without
-        // momentum.
-        assert!(conv && it <= 175, "θ {t}: {it} fine iterations");
+        // Measured 94 and 113 (2026-12-23); 288 without momentum.
+        assert!(conv && it <= 150, "θ {t}: {it} fine iterations");
         assert!(lit <= max_err, "θ {t}: lit error {lit:.2}°");
     }
 }
