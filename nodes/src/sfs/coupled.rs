@@ -60,14 +60,6 @@ pub const Z_STEPS: usize = 1;
 /// The z step's CG stops earlier if the relative residual falls below this.
 const Z_TOL: f64 = 1e-4;
 
-/// Momentum's restart test (does `E` rise?) runs every this many outer
-/// iterations. Every 4th took as many pixel-iterations on the preview as
-/// every one and spared three of four energy passes (a tenth of the time),
-/// but an oscillation whose period divides the check's is invisible to it:
-/// the parameter-extremes test's `max_iterations` 10⁶ on the worked example
-/// then never converged (DECISIONS.md). So every one.
-const RESTART_CHECK: usize = 1;
-
 /// A trial of the backtracking is accepted if its energy is at most the
 /// pixel's current energy plus this many units of `f32` rounding of its
 /// terms' magnitudes. With 0, a quarter of the updates on the preview failed
@@ -732,7 +724,11 @@ pub fn solve_level(
         if rep.last_change_deg < tol_deg || !rep.last_change_deg.is_finite() || k + 1 == max_outer {
             break;
         }
-        let e = (k % RESTART_CHECK == 0).then(|| total(energy_terms(field, sys, st, wt.light), wt));
+        // Every iteration: a check every 4th spared a tenth of the time, but
+        // an oscillation whose period divides the check's is invisible to it
+        // (the parameter-extremes test's `max_iterations` 10⁶ on the worked
+        // example then never converged; DECISIONS.md).
+        let e = total(energy_terms(field, sys, st, wt.light), wt);
         momentum.extrapolate(field, st, e);
     }
     let terms = energy_terms(field, sys, st, wt.light);
@@ -755,9 +751,8 @@ fn total(terms: [f64; 3], wt: &Weights) -> f64 {
 /// starts from `y_k = x_k + β_t (x_k − x_(k−1))` instead, in the unknowns
 /// `(p, q, z)` of the free pixels (the gradients clamped to [`P_MAX`]), with
 /// `β_t = (t − 1)/(t + 2)` and `t` the iterations since the last restart;
-/// `E` is checked every [`RESTART_CHECK`]th iteration, and a rise since the
-/// last check restarts (`t = 0`: the next iteration starts from the
-/// checked iterate itself). The z step is not over-relaxed: an over-relaxed step
+/// an iteration that raises `E` restarts (`t = 0`: the next starts from its
+/// own result). The z step is not over-relaxed: an over-relaxed step
 /// makes the iteration oscillate, and momentum then restarts every few
 /// iterations. Measured on the preview: 5–11× fewer
 /// iterations on the coarse levels, 2–3× on the finest, at equal or lower
@@ -767,7 +762,7 @@ struct Momentum {
     pq: Split<(f32, f32)>,
     /// `z` of the last iterate.
     z: Split<f32>,
-    /// `E` at the last check.
+    /// `E` of the last iterate.
     e: f64,
     /// Iterations since the last restart.
     t: usize,
@@ -785,17 +780,11 @@ impl Momentum {
         m
     }
 
-    /// Takes the new iterate `st`, of energy `e` when it was computed (every
-    /// [`RESTART_CHECK`]th iteration: it restarts if `E` rose since the last
-    /// check), remembers it, and moves `st` on to the next starting point.
-    fn extrapolate(&mut self, field: &Field, st: &mut State, e: Option<f64>) {
-        match e {
-            Some(e) if e > self.e => self.t = 0,
-            _ => self.t += 1,
-        }
-        if let Some(e) = e {
-            self.e = e;
-        }
+    /// Takes the new iterate `st` of energy `e`, remembers it, and moves `st`
+    /// on to the next starting point.
+    fn extrapolate(&mut self, field: &Field, st: &mut State, e: f64) {
+        self.t = if e > self.e { 0 } else { self.t + 1 };
+        self.e = e;
         let t = self.t as f32;
         self.remember(field, st, (t - 1.0).max(0.0) / (t + 2.0));
     }
