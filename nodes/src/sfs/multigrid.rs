@@ -20,8 +20,11 @@
 //! copies the coarse correction to the four fine cells (`P`). The smoother is
 //! red-black Gauss–Seidel (red then black before the coarse correction, black
 //! then red after), so the V-cycle is a symmetric positive (semi-)definite
-//! preconditioner. The coarsest level (≤ [`COARSEST_CELLS`]) gets many
-//! symmetric sweeps.
+//! preconditioner. The coarsest level (≤ [`COARSEST_CELLS`]) is solved
+//! exactly by a banded Cholesky factorisation built with the hierarchy
+//! ([`super::coarsest`]; a fixed symmetric map, so the preconditioner stays
+//! symmetric); a fine level that small is itself the coarsest and gets
+//! `2(w + h) + 8` symmetric Gauss–Seidel sweeps instead.
 //!
 //! **Passes saved** (exact identities of red-black Gauss–Seidel, not
 //! approximations): a V-cycle starts from 0, so its first red half-sweep
