@@ -631,38 +631,57 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
     change
 }
 
-/// The energy terms `(data, smoothness, Eq. 16)` of a state (unweighted sums).
-pub fn energy_terms(field: &Field, sys: &HeightSystem, st: &State, light: [f32; 3]) -> [f64; 3] {
-    let (w, h) = (field.y.w, field.y.h);
+/// The energy terms `(data, smoothness, Eq. 16)` of a state (unweighted
+/// sums), the Eq. 16 term from the steps `(qx, qy)` of the state's arcs
+/// ([`HeightSystem::steps_into`]).
+pub fn energy_terms(
+    field: &Field,
+    sys: &HeightSystem,
+    st: &State,
+    (qx, qy): (&Split<f32>, &Split<f32>),
+    light: [f32; 3],
+) -> [f64; 3] {
+    let (w, h, hw) = (field.y.w, field.y.h, field.y.hw);
+    // Row by row in the split layout: pixel `k` of colour `c` is `x = 2k + t`,
+    // its right neighbour entry `k + t` of the other colour's row, its lower
+    // one entry `k` of the other colour's next row.
     let rows: Vec<[f64; 2]> = (0..h)
         .into_par_iter()
         .map(|y| {
             let (mut ed, mut es) = (0f64, 0f64);
-            for x in 0..w {
-                let f = field.flags.get(x, y);
-                let n = st.n.get(x, y);
-                let ind = f & IN_D != 0;
-                if ind {
-                    let nl = n[0] * light[0] + n[1] * light[1] + n[2] * light[2];
-                    let r = if f & SHADOWED != 0 && nl <= 0.0 {
-                        0.0
-                    } else {
-                        nl - field.y.get(x, y)
-                    };
-                    ed += f64::from(r * r);
-                }
-                let mut pair = |x2: usize, y2: usize| {
-                    if ind || field.flags.get(x2, y2) & IN_D != 0 {
-                        let m = st.n.get(x2, y2);
+            for c in 0..2 {
+                let (o, t) = (1 - c, shift(c, y));
+                let (fl, yv, nr) = (field.flags.row(c, y), field.y.row(c, y), st.n.row(c, y));
+                let (fr, nright) = (field.flags.row(o, y), st.n.row(o, y));
+                let below = (y + 1 < h).then(|| (field.flags.row(o, y + 1), st.n.row(o, y + 1)));
+                let mut pair = |n: [f32; 3], ind: bool, m: [f32; 3], fm: u8| {
+                    if ind || fm & IN_D != 0 {
                         let d = [n[0] - m[0], n[1] - m[1], n[2] - m[2]];
                         es += f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
                     }
                 };
-                if x + 1 < w {
-                    pair(x + 1, y);
-                }
-                if y + 1 < h {
-                    pair(x, y + 1);
+                for k in 0..hw {
+                    let x = 2 * k + t;
+                    if x >= w {
+                        break;
+                    }
+                    let (f, n) = (fl[k], nr[k]);
+                    let ind = f & IN_D != 0;
+                    if ind {
+                        let nl = n[0] * light[0] + n[1] * light[1] + n[2] * light[2];
+                        let r = if f & SHADOWED != 0 && nl <= 0.0 {
+                            0.0
+                        } else {
+                            nl - yv[k]
+                        };
+                        ed += f64::from(r * r);
+                    }
+                    if x + 1 < w {
+                        pair(n, ind, nright[k + t], fr[k + t]);
+                    }
+                    if let Some((fb, nb)) = below {
+                        pair(n, ind, nb[k], fb[k]);
+                    }
                 }
             }
             [ed, es]
@@ -671,7 +690,7 @@ pub fn energy_terms(field: &Field, sys: &HeightSystem, st: &State, light: [f32; 
     let (ed, es) = rows
         .iter()
         .fold((0.0, 0.0), |a, r| (a.0 + r[0], a.1 + r[1]));
-    [ed, es, sys.energy(&st.z, &st.arc)]
+    [ed, es, sys.energy_steps(&st.z, qx, qy)]
 }
 
 /// How a level's solve went.
@@ -705,6 +724,7 @@ pub fn solve_level(
 ) -> Result<LevelReport, NodeError> {
     let (w, h) = (field.y.w, field.y.h);
     let mut b = Split::filled(w, h, 0f32);
+    let (mut qx, mut qy) = (Split::filled(w, h, 0f32), Split::filled(w, h, 0f32));
     let mut rep = LevelReport::default();
     let per = 180.0 / std::f64::consts::PI / in_d.max(1) as f64;
     let mut momentum = Momentum::new(field, st);
@@ -714,7 +734,8 @@ pub fn solve_level(
         for _ in 0..N_SWEEPS {
             ch += n_sweep(field, edges, st, wt);
         }
-        sys.rhs_into(&st.arc, &mut b);
+        sys.steps_into(&st.arc, &mut qx, &mut qy);
+        sys.rhs_from_steps_into(&qx, &qy, &mut b);
         let r = sys.solve(&b, &mut st.z, Z_TOL, Z_STEPS, |_| Ok::<(), NodeError>(()))?;
         rep.cg += r.iterations;
         rep.outer = k + 1;
@@ -728,10 +749,13 @@ pub fn solve_level(
         // an oscillation whose period divides the check's is invisible to it
         // (the parameter-extremes test's `max_iterations` 10⁶ on the worked
         // example then never converged; DECISIONS.md).
-        let e = total(energy_terms(field, sys, st, wt.light), wt);
+        let e = total(energy_terms(field, sys, st, (&qx, &qy), wt.light), wt);
         momentum.extrapolate(field, st, e);
     }
-    let terms = energy_terms(field, sys, st, wt.light);
+    if rep.outer == 0 {
+        sys.steps_into(&st.arc, &mut qx, &mut qy);
+    }
+    let terms = energy_terms(field, sys, st, (&qx, &qy), wt.light);
     rep.terms = terms;
     rep.energy = total(terms, wt);
     Ok(rep)

@@ -532,10 +532,54 @@ impl HeightSystem {
 
     /// The right-hand side `Aᵀ q` from the steps of [`HeightSystem::steps`].
     pub fn rhs_from_steps(&self, qx: &Split<f32>, qy: &Split<f32>) -> Split<f32> {
-        let (w, h, hw) = (qx.w, qx.h, qx.hw);
-        let mut b = Split::filled(w, h, 0f32);
+        let mut b = Split::filled(qx.w, qx.h, 0f32);
+        self.rhs_from_steps_into(qx, qy, &mut b);
+        b
+    }
+
+    /// The steps of every edge from the arcs of each cell (split layout):
+    /// `qx` of the edge to the right (`−tan((αᵢ + αⱼ)/2)`), `qy` of the edge
+    /// down (`+tan((βᵢ + βⱼ)/2)`), 0 where there is no edge. One half-angle
+    /// per edge, where [`HeightSystem::rhs_into`] and
+    /// [`HeightSystem::energy`] each take two or one: the coupled mode needs
+    /// both every outer iteration.
+    pub fn steps_into(&self, arcs: &Split<[f32; 4]>, qx: &mut Split<f32>, qy: &mut Split<f32>) {
+        let code = self.code();
+        let (hw, h) = (arcs.hw, arcs.h);
         if hw == 0 {
-            return b;
+            return;
+        }
+        for c in 0..2 {
+            let o = 1 - c;
+            qx.c[c]
+                .par_chunks_mut(hw)
+                .zip(qy.c[c].par_chunks_mut(hw))
+                .enumerate()
+                .with_min_len(rows_per_task(hw))
+                .for_each(|(y, (xrow, yrow))| {
+                    let t = shift(c, y);
+                    let (me, cr, right) = (arcs.row(c, y), code.row(c, y), arcs.row(o, y));
+                    let down = if y + 1 < h { arcs.row(o, y + 1) } else { right };
+                    for k in 0..hw {
+                        let (a, cd) = (me[k], cr[k]);
+                        // Clamped: the last entry of a row with t = 1 has no
+                        // right neighbour, nor a right edge.
+                        let n = right[(k + t).min(hw - 1)];
+                        let sx = -half_tan(a[0], a[1], n[0], n[1]);
+                        xrow[k] = if cd & RIGHT != 0 { sx } else { 0.0 };
+                        let n = down[k];
+                        let sy = half_tan(a[2], a[3], n[2], n[3]);
+                        yrow[k] = if cd & DOWN != 0 { sy } else { 0.0 };
+                    }
+                });
+        }
+    }
+
+    /// [`HeightSystem::rhs_from_steps`] into `b`.
+    pub fn rhs_from_steps_into(&self, qx: &Split<f32>, qy: &Split<f32>, b: &mut Split<f32>) {
+        let hw = qx.hw;
+        if hw == 0 {
+            return;
         }
         let zeros = vec![0f32; hw];
         for c in 0..2 {
@@ -561,7 +605,6 @@ impl HeightSystem {
                     }
                 });
         }
-        b
     }
 
     /// `Σ_e ((zⱼ − zᵢ) − q_e)²` from the steps of [`HeightSystem::steps`]
