@@ -63,8 +63,9 @@ const Z_TOL: f64 = 1e-4;
 /// A trial of the backtracking is accepted if its energy is at most the
 /// pixel's current energy plus this many units of `f32` rounding of its
 /// terms' magnitudes. With 0, a quarter of the updates on the preview failed
-/// the full step by rounding alone (0.05 % with 4); the pixel-iterations
-/// rise by 4 % and the energies end lower or equal (DECISIONS.md).
+/// the full step by rounding alone and tried every halving (0.05 % with 4);
+/// the pixel-iterations rise by a few per cent and the energies end lower
+/// or equal (DECISIONS.md).
 const ROUNDING_ULPS: f32 = 4.0;
 
 /// Halvings tried by the backtracking.
@@ -126,6 +127,13 @@ pub fn normal_of(p: f32, q: f32) -> [f32; 3] {
 pub fn arc_of(p: f32, q: f32) -> [f32; 4] {
     let (u, v) = (1.0 / (1.0 + p * p).sqrt(), 1.0 / (1.0 + q * q).sqrt());
     [p * u, u, q * v, v]
+}
+
+/// The gradient `(p, q)` of arcs `[sin α, cos α, sin β, cos β]` (the inverse
+/// of [`arc_of`]).
+#[inline(always)]
+fn gradient_of(a: [f32; 4]) -> (f32, f32) {
+    (a[0] / a[1], a[2] / a[3])
 }
 
 /// Energy weights.
@@ -260,10 +268,8 @@ fn newton_step(
         ei += r * r;
     }
     let f0 = rd * rd - 2.0 * lam * ns + wt.mu * ei;
-    // A trial is compared with the energy plus its rounding error: near
-    // convergence a step changes `E` by less than `f32` resolves, and a
-    // quarter of the pixels then failed the comparison by rounding alone and
-    // tried every halving (2.2 trials each on average).
+    // Trials are compared with the energy plus its rounding error (near
+    // convergence a step changes `E` by less than `f32` resolves).
     let f0 = f0 + ROUNDING_ULPS * f32::EPSILON * (rd * rd + 2.0 * lam * ns.abs() + wt.mu * ei);
     let eps = 1e-9 + 1e-6 * (hpp + hqq);
     let (hpp, hqq) = (hpp + eps, hqq + eps);
@@ -366,12 +372,18 @@ impl Lanes {
     #[inline(always)]
     fn pixel(&self, l: usize) -> (f32, f32, [f32; 3], (f32, f32), Local) {
         let e = |k: usize| lane_edge(&self.edge[k], l);
-        let (u, v) = (self.arc[1][l], self.arc[3][l]);
+        let arc = [
+            self.arc[0][l],
+            self.arc[1][l],
+            self.arc[2][l],
+            self.arc[3][l],
+        ];
+        let (p, q) = gradient_of(arc);
         (
-            self.arc[0][l] / u,
-            self.arc[2][l] / v,
+            p,
+            q,
             [self.n[0][l], self.n[1][l], self.n[2][l]],
-            (u, v),
+            (arc[1], arc[3]),
             Local {
                 y: self.y[l],
                 shadow: self.shadow[l],
@@ -429,16 +441,14 @@ fn update_lanes(x: &Lanes, wt: &Weights) -> [Option<Moved>; LANES] {
     for l in 0..LANES {
         let (pl, ql, n, uv, loc) = x.pixel(l);
         (p[l], q[l]) = (pl, ql);
-        let (p, q) = (pl, ql);
-        let (a, b, f, ok) = newton_step(p, q, n, uv, &loc, wt);
+        let (a, b, f, ok) = newton_step(pl, ql, n, uv, &loc, wt);
         (dp[l], dq[l], f0[l]) = (a, b, f);
         live[l] = ok && x.free[l];
     }
-    // The full step, then the halvings, for every lane at once: a quarter
-    // of the lanes need halvings (2.2 on average, measured on the preview),
-    // so a round of them is nearly always needed, and a vector round costs
-    // about what one lane's scalar trial does. A lane takes the first trial
-    // that does not raise its energy, as `update_pixel` does.
+    // The full step, then the halvings, for every lane at once, until no
+    // lane is open (with `ROUNDING_ULPS`, 0.05 % of the lanes need a
+    // halving). A lane takes the first trial that does not raise its energy
+    // beyond rounding, as `update_pixel` does.
     let mut out = [None; LANES];
     let mut open = live;
     let mut t = 1.0f32;
@@ -830,7 +840,7 @@ impl Momentum {
                     } else {
                         for ((a, pq), f) in arc.iter().zip(pq).zip(flags) {
                             if f & FREE != 0 {
-                                *pq = (a[0] / a[1], a[2] / a[3]);
+                                *pq = gradient_of(*a);
                             }
                         }
                     }
@@ -887,7 +897,7 @@ fn extrapolate_row(
         let mut na = [[0f32; LANES]; 4];
         let mut p1 = [[0f32; LANES]; 2];
         for l in 0..LANES {
-            let (p, q) = (a[0][l] / a[1][l], a[2][l] / a[3][l]);
+            let (p, q) = gradient_of([a[0][l], a[1][l], a[2][l], a[3][l]]);
             (p1[0][l], p1[1][l]) = (p, q);
             let p = (p + beta * (p - old[0][l])).clamp(-P_MAX, P_MAX);
             let q = (q + beta * (q - old[1][l])).clamp(-P_MAX, P_MAX);

@@ -109,55 +109,6 @@ pub fn half_tan(sa: f32, ca: f32, sb: f32, cb: f32) -> f32 {
     }
 }
 
-/// One row of [`HeightSystem::rhs_into`]: each pixel's signed sum of the
-/// half-angle steps of its edges (own right and down edges `−q`, left and up
-/// `+q`), with the arcs of its left, right, up and down neighbours given
-/// (any value where the edge is absent). Sixteen pixels at a time in planes,
-/// so that the divisions run in vector registers.
-#[multiversion::multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
-fn rhs_row(
-    me: &[[f32; 4]],
-    code: &[u8],
-    left: &[[f32; 4]],
-    right: &[[f32; 4]],
-    up: &[[f32; 4]],
-    down: &[[f32; 4]],
-    out: &mut [f32],
-) {
-    const L: usize = 16;
-    let on = |cd: u8, bit: u8, v: f32| if cd & bit != 0 { v } else { 0.0 };
-    for (k0, out) in (0..me.len()).step_by(L).zip(out.chunks_mut(L)) {
-        let m = out.len();
-        let mut a = [[0f32; L]; 4];
-        let mut nb = [[[0f32; L]; 2]; 4];
-        let mut cd = [0u8; L];
-        for l in 0..m {
-            let k = k0 + l;
-            for c in 0..4 {
-                a[c][l] = me[k][c];
-            }
-            for (side, row, first) in [(0, left, 0), (1, right, 0), (2, up, 2), (3, down, 2)] {
-                nb[side][0][l] = row[k][first];
-                nb[side][1][l] = row[k][first + 1];
-            }
-            cd[l] = code[k];
-        }
-        let mut s = [0f32; L];
-        for l in 0..L {
-            let [sa, ca, sb, cb] = [a[0][l], a[1][l], a[2][l], a[3][l]];
-            let h = |side: usize, s: f32, c: f32| half_tan(s, c, nb[side][0][l], nb[side][1][l]);
-            s[l] = on(cd[l], RIGHT, h(1, sa, ca))
-                - on(cd[l], LEFT, h(0, sa, ca))
-                - on(cd[l], DOWN, h(3, sb, cb))
-                + on(cd[l], UP, h(2, sb, cb));
-        }
-        out.copy_from_slice(&s[..m]);
-    }
-}
-
 /// The Eq. 16 system of one domain, built once and solved for many
 /// right-hand sides.
 #[derive(Clone, Debug)]
@@ -389,46 +340,14 @@ impl HeightSystem {
         self.ns.count
     }
 
-    /// The right-hand side `Aᵀ q` for the arcs of every pixel.
+    /// The right-hand side `Aᵀ q` for the arcs of every pixel: the steps of
+    /// [`HeightSystem::steps_into`], summed by
+    /// [`HeightSystem::rhs_from_steps_into`].
     pub fn rhs_into(&self, arcs: &Split<[f32; 4]>, b: &mut Split<f32>) {
-        let code = self.code();
-        let hw = arcs.hw;
-        if hw == 0 {
-            return;
-        }
-        for c in 0..2 {
-            let o = 1 - c;
-            b.c[c]
-                .par_chunks_mut(hw)
-                .enumerate()
-                .with_min_len(rows_per_task(hw))
-                .for_each_init(
-                    || (vec![[0f32; 4]; hw + 2], vec![[0f32; 4]; hw]),
-                    |(pad, zeros), (y, brow)| {
-                        // The other colour's row with one entry of zeros on
-                        // each side, so that every pixel reads its left and
-                        // right neighbours without a bounds branch.
-                        pad[1..=hw].copy_from_slice(arcs.row(o, y));
-                        let zeros: &[[f32; 4]] = zeros;
-                        let up = if y > 0 { arcs.row(o, y - 1) } else { zeros };
-                        let down = if y + 1 < arcs.h {
-                            arcs.row(o, y + 1)
-                        } else {
-                            zeros
-                        };
-                        let t = shift(c, y);
-                        rhs_row(
-                            arcs.row(c, y),
-                            code.row(c, y),
-                            &pad[t..t + hw],
-                            &pad[t + 1..t + 1 + hw],
-                            up,
-                            down,
-                            brow,
-                        );
-                    },
-                );
-        }
+        let (w, h) = (arcs.w, arcs.h);
+        let (mut qx, mut qy) = (Split::filled(w, h, 0f32), Split::filled(w, h, 0f32));
+        self.steps_into(arcs, &mut qx, &mut qy);
+        self.rhs_from_steps_into(&qx, &qy, b);
     }
 
     /// `Σ_e ((zⱼ − zᵢ) − q_e)²` over the edges.
@@ -539,10 +458,9 @@ impl HeightSystem {
 
     /// The steps of every edge from the arcs of each cell (split layout):
     /// `qx` of the edge to the right (`−tan((αᵢ + αⱼ)/2)`), `qy` of the edge
-    /// down (`+tan((βᵢ + βⱼ)/2)`), 0 where there is no edge. One half-angle
-    /// per edge, where [`HeightSystem::rhs_into`] and
-    /// [`HeightSystem::energy`] each take two or one: the coupled mode needs
-    /// both every outer iteration.
+    /// down (`+tan((βᵢ + βⱼ)/2)`), 0 where there is no edge: one half-angle
+    /// per edge, which the right-hand side and the Eq. 16 energy of the
+    /// coupled mode's every outer iteration share.
     pub fn steps_into(&self, arcs: &Split<[f32; 4]>, qx: &mut Split<f32>, qy: &mut Split<f32>) {
         let code = self.code();
         let (hw, h) = (arcs.hw, arcs.h);

@@ -1434,11 +1434,15 @@ impl Multigrid {
 
     /// A copy of the fine-level `b` in a buffer of the pool.
     pub fn copy_of(&mut self, b: &Split<f32>) -> Split<f32> {
-        let mut v = self.pool.pop().unwrap_or_else(|| b.clone());
-        for (v, b) in v.c.iter_mut().zip(&b.c) {
-            v.copy_from_slice(b);
+        match self.pool.pop() {
+            Some(mut v) => {
+                for (v, b) in v.c.iter_mut().zip(&b.c) {
+                    v.copy_from_slice(b);
+                }
+                v
+            }
+            None => b.clone(),
         }
-        v
     }
 
     /// Returns buffers to the pool.
