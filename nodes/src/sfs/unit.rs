@@ -18,7 +18,10 @@
 //!
 //! **Order.** Red-black Gauss–Seidel in the split layout of
 //! [`super::split`], normals stored as three planes, so a colour's update is
-//! a contiguous, vectorised loop (AVX2/AVX-512 at run time, bit-identical).
+//! a contiguous, vectorised loop (AVX2/AVX-512 at run time, bit-identical:
+//! the fused multiply-adds are correctly rounded on every target). A sweep
+//! updates both colours in one pass over memory, band by band (see
+//! [`sweep`]), with the same bits as the colour-by-colour order.
 //! With `omega > 1` each pixel over-relaxes towards its minimiser and is
 //! renormalised (SOR on the sphere): on the peer's problem ω = 1.7 reaches
 //! the peer's 200-Jacobi energy in 13 sweeps instead of 67 (1 MP).
@@ -60,6 +63,14 @@ impl UnitState {
     }
 }
 
+/// `a·b` with fused multiply-adds: correctly rounded on every target (a
+/// hardware FMA where the clone has one, `fmaf` otherwise), so every clone
+/// gives the same bits.
+#[inline(always)]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]))
+}
+
 /// One colour's row: the exact unit minimiser of every pixel.
 #[allow(clippy::too_many_arguments)]
 // The first target the CPU has wins (multiversion checks them in order):
@@ -78,34 +89,37 @@ fn row_update(
     light: [f32; 3],
     lambda: f32,
     omega: f32,
+    tmp: &mut Vec<f32>,
 ) {
     let hw = ival.len();
     let [ox, oy, oz] = out;
     let s2 = light[0] * light[0] + light[1] * light[1] + light[2] * light[2];
-    let inv_s = 1.0 / s2.sqrt();
+    let sl = s2.sqrt();
+    let inv_s = 1.0 / sl;
     let lh = light.map(|c| c * inv_s);
     // The minimiser's direction, unnormalised: `(|L|² + μ) b − (b·L) L` with
     // the last Newton step folded in (below), so a pixel takes one division
     // for the Newton steps, none for the projection.
     let pixel = |ix: f32, s: [f32; 3]| -> [f32; 3] {
         let b = [
-            ix * light[0] + lambda * s[0],
-            ix * light[1] + lambda * s[1],
-            ix * light[2] + lambda * s[2],
+            ix.mul_add(light[0], lambda * s[0]),
+            ix.mul_add(light[1], lambda * s[1]),
+            ix.mul_add(light[2], lambda * s[2]),
         ];
-        let bb = b[0] * b[0] + b[1] * b[1] + b[2] * b[2];
-        let c = b[0] * lh[0] + b[1] * lh[1] + b[2] * lh[2];
+        let bb = dot(b, b);
+        let c = dot(b, lh);
         let c2 = c * c;
-        let a2 = (bb - c2).max(0.0);
+        let a2 = (-c).mul_add(c, bb).max(0.0);
         let mut mu = (bb.sqrt() - s2).max(a2.sqrt()).max(1e-12);
         // φ = a²/μ² + c²/m² − 1 and φ' = −2(a²/μ³ + c²/m³), m = |L|² + μ:
         // the step is −φ/φ' = num/den with both multiplied by μ³m³.
         let step = |mu: f32| -> (f32, f32) {
             let m = s2 + mu;
             let (mu2, m2) = (mu * mu, m * m);
-            let (mu3, m3) = (mu2 * mu, m2 * m);
-            let num = a2 * mu * m3 + c2 * mu3 * m - mu3 * m3;
-            let den = 2.0 * (a2 * m3 + c2 * mu3);
+            let (p, q, mm) = (a2 * m2, c2 * mu2, mu * m);
+            // num = μm (a²m² + c²μ² − μ²m²), den = 2 (a²m³ + c²μ³).
+            let num = mm * (-mm).mul_add(mm, p + q);
+            let den = 2.0 * p.mul_add(m, q * mu);
             (num, den.max(1e-30))
         };
         for _ in 1..NEWTON {
@@ -115,29 +129,29 @@ fn row_update(
         // The last step, μ' = μ + num/den, enters the direction only: times
         // `den > 0` it is `(den (|L|² + μ) + num) b − den (b·L) L`.
         let (num, den) = step(mu);
-        let bl = b[0] * light[0] + b[1] * light[1] + b[2] * light[2];
-        let (kb, kl) = (den * (s2 + mu) + num, den * bl);
+        let bl = c * sl;
+        let (kb, kl) = (den.mul_add(s2 + mu, num), den * bl);
         [
-            kb * b[0] - kl * light[0],
-            kb * b[1] - kl * light[1],
-            kb * b[2] - kl * light[2],
+            kb.mul_add(b[0], -(kl * light[0])),
+            kb.mul_add(b[1], -(kl * light[1])),
+            kb.mul_add(b[2], -(kl * light[2])),
         ]
     };
     // Normalise the direction `v`, over-relaxed from `old` when ω ≠ 1:
     // `normalise((1 − ω)|v| old + ω v)`, i.e. `old + ω (v/|v| − old)` up to
     // the positive factor |v|, so one division (and the zero vector stays 0).
     let relax = |v: [f32; 3], old: [f32; 3]| -> [f32; 3] {
-        let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        let n2 = dot(v, v);
         let (u, u2) = if omega == 1.0 {
             (v, n2)
         } else {
             let t = (1.0 - omega) * n2.sqrt();
             let u = [
-                t * old[0] + omega * v[0],
-                t * old[1] + omega * v[1],
-                t * old[2] + omega * v[2],
+                t.mul_add(old[0], omega * v[0]),
+                t.mul_add(old[1], omega * v[1]),
+                t.mul_add(old[2], omega * v[2]),
             ];
-            let u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+            let u2 = dot(u, u);
             if u2 > 1e-12 * n2 { (u, u2) } else { (v, n2) }
         };
         let r = if u2 > 0.0 { 1.0 / u2.sqrt() } else { 0.0 };
@@ -181,16 +195,21 @@ fn row_update(
         // Two passes over the row: the minimisers' directions, then the
         // relaxation. Each loop is a shorter chain of roots and divisions, so
         // more vectors are in flight: 200 sweeps at 1 MP ≈ 8 % faster than
-        // one loop (alternated runs; 20 MP unchanged at the memory's pace).
-        // Same arithmetic per pixel, so the same bits.
-        let mut vx = vec![0f32; len];
-        let mut vy = vec![0f32; len];
-        let mut vz = vec![0f32; len];
+        // one loop (and 25 % on 2026-12-23). Same arithmetic per pixel, so
+        // the same bits. The scratch rows are the caller's, reused from row
+        // to row (clearing them was 5 % of a sweep at 1 MP), and 64 bytes
+        // apart so they fall on different cache sets.
+        if tmp.len() < 3 * len + 32 {
+            tmp.resize(3 * len + 32, 0.0);
+        }
+        let (vx, rest) = tmp.split_at_mut(len + 16);
+        let (vy, vz) = rest.split_at_mut(len + 16);
+        let (vx, vy, vz) = (&mut vx[..len], &mut vy[..len], &mut vz[..len]);
         for k in 0..len {
             let s = [
-                xl[k] + xr[k] + xu[k] + xd[k],
-                yl[k] + yr[k] + yu[k] + yd[k],
-                zl[k] + zr[k] + zu[k] + zd[k],
+                (xl[k] + xr[k]) + (xu[k] + xd[k]),
+                (yl[k] + yr[k]) + (yu[k] + yd[k]),
+                (zl[k] + zr[k]) + (zu[k] + zd[k]),
             ];
             let v = pixel(iv[k], s);
             vx[k] = v[0];
@@ -213,61 +232,241 @@ fn row_update(
     }
 }
 
-/// One red-black sweep.
+/// Updates colour `c`'s row `y` (`out`) from the other colour's rows above,
+/// beside and below it (zeros off the grid); padding entries (x ≥ w) stay 0.
+fn update_row(
+    p: &UnitProblem,
+    c: usize,
+    y: usize,
+    out: [&mut [f32]; 3],
+    [up, same, down]: [[&[f32]; 3]; 3],
+    tmp: &mut Vec<f32>,
+) {
+    let hw = p.i.hw;
+    let pad = super::split::x_of(c, y, hw - 1) >= p.i.w;
+    let [rx, ry, rz] = out;
+    row_update(
+        [&mut *rx, &mut *ry, &mut *rz],
+        same,
+        up,
+        down,
+        p.i.row(c, y),
+        shift(c, y),
+        p.light,
+        p.lambda,
+        p.omega,
+        tmp,
+    );
+    if pad {
+        rx[hw - 1] = 0.0;
+        ry[hw - 1] = 0.0;
+        rz[hw - 1] = 0.0;
+    }
+}
+
+/// Rows per band of [`sweep`]: enough that a band's two boundary rows, done
+/// in a second pass, are a small part of its work.
+const BAND_ROWS: usize = 64;
+
+/// One red-black sweep: every red pixel, then every black pixel, each from
+/// its four neighbours of the other colour.
+///
+/// **In one pass over memory.** The grid is cut into bands of rows, one
+/// parallel task each. A band updates red row `y` and then black row
+/// `y − 1`, whose red neighbours (rows `y − 2 … y`) are then final and whose
+/// old value red row `y` has just read; so every row is brought from memory
+/// once per sweep instead of once per colour (28 instead of 40 bytes per
+/// pixel). A band's first and last black rows have red neighbours in the
+/// next bands, so they wait for a second, short pass; until then the next
+/// bands read them unchanged (from copies taken before the pass). Every
+/// pixel gets the inputs of the colour-by-colour order, so the result is the
+/// same bits whatever the bands (tested against [`sweep_by_colour`]).
 pub fn sweep(p: &UnitProblem, st: &mut UnitState) {
-    let (w, h, hw) = (p.i.w, p.i.h, p.i.hw);
-    if hw == 0 {
+    let min_rows = BAND_ROWS.max(rows_per_task(p.i.hw));
+    let nb = (p.i.h / min_rows).clamp(1, 4 * rayon::current_num_threads());
+    sweep_in_bands(p, st, nb);
+}
+
+/// [`sweep`] with `nb` bands (at least 1, at most one per row).
+fn sweep_in_bands(p: &UnitProblem, st: &mut UnitState, nb: usize) {
+    let (h, hw) = (p.i.h, p.i.hw);
+    if hw == 0 || h == 0 {
         return;
     }
+    let nb = nb.clamp(1, h);
+    let bounds: Vec<usize> = (0..=nb).map(|b| b * h / nb).collect();
     let zeros = vec![0f32; hw];
-    for c in 0..2 {
-        let o = 1 - c;
+    let black_row = |st: &UnitState, y: usize| -> [Vec<f32>; 3] {
+        [0, 1, 2].map(|d| st.n[d].row(1, y).to_vec())
+    };
+    // The black rows just outside each band, as they are before the pass.
+    let halos: Vec<[Option<[Vec<f32>; 3]>; 2]> = bounds
+        .windows(2)
+        .map(|b| {
+            [
+                (b[0] > 0).then(|| black_row(st, b[0] - 1)),
+                (b[1] < h).then(|| black_row(st, b[1])),
+            ]
+        })
+        .collect();
+    {
         let [sx, sy, sz] = &mut st.n;
-        let (mx, ox) = split_pair(&mut sx.c, c);
-        let (my, oy) = split_pair(&mut sy.c, c);
-        let (mz, oz) = split_pair(&mut sz.c, c);
-        let rpt = rows_per_task(hw);
-        mx.par_chunks_mut(hw)
-            .zip(my.par_chunks_mut(hw))
-            .zip(mz.par_chunks_mut(hw))
+        let [rx, bx] = &mut sx.c;
+        let [ry, by] = &mut sy.c;
+        let [rz, bz] = &mut sz.c;
+        let planes = [rx, ry, rz, bx, by, bz].map(|v| split_rows(v, &bounds, hw).into_iter());
+        let [mut r0, mut r1, mut r2, mut b0, mut b1, mut b2] = planes;
+        let tasks: Vec<Band<'_>> = halos
+            .iter()
             .enumerate()
-            .with_min_len(rpt)
-            .for_each(|(y, ((rx, ry), rz))| {
-                fn row(a: &[f32], yy: usize, hw: usize) -> &[f32] {
-                    &a[yy * hw..(yy + 1) * hw]
-                }
-                let same = [row(ox, y, hw), row(oy, y, hw), row(oz, y, hw)];
-                let up = if y > 0 {
-                    [row(ox, y - 1, hw), row(oy, y - 1, hw), row(oz, y - 1, hw)]
-                } else {
-                    [&zeros[..]; 3]
-                };
-                let down = if y + 1 < h {
-                    [row(ox, y + 1, hw), row(oy, y + 1, hw), row(oz, y + 1, hw)]
-                } else {
-                    [&zeros[..]; 3]
-                };
-                let t = shift(c, y);
-                row_update(
-                    [rx, ry, rz],
-                    same,
-                    up,
-                    down,
-                    p.i.row(c, y),
-                    t,
-                    p.light,
-                    p.lambda,
-                    p.omega,
-                );
-                // Padding entries (x ≥ w) stay 0.
-                if hw > 0 && super::split::x_of(c, y, hw - 1) >= w {
-                    rx[hw - 1] = 0.0;
-                    ry[hw - 1] = 0.0;
-                    rz[hw - 1] = 0.0;
-                }
-                let _ = o;
-            });
+            .filter_map(|(bi, halo)| {
+                Some(Band {
+                    y0: bounds[bi],
+                    y1: bounds[bi + 1],
+                    red: [r0.next()?, r1.next()?, r2.next()?],
+                    black: [b0.next()?, b1.next()?, b2.next()?],
+                    halo,
+                })
+            })
+            .collect();
+        tasks.into_par_iter().for_each(|band| band.run(p, &zeros));
     }
+    // The bands' first and last black rows, from the final red rows.
+    let mut edge = vec![false; h];
+    for b in bounds.windows(2) {
+        edge[b[0]] = true;
+        edge[b[1] - 1] = true;
+    }
+    colour_pass(p, st, 1, Some(&edge));
+}
+
+/// `v` cut at the rows `bounds` (rows of `hw` entries).
+fn split_rows<'a>(v: &'a mut [f32], bounds: &[usize], hw: usize) -> Vec<&'a mut [f32]> {
+    let mut out = Vec::with_capacity(bounds.len());
+    let mut rest = v;
+    for b in bounds.windows(2) {
+        let (band, r) = rest.split_at_mut((b[1] - b[0]) * hw);
+        out.push(band);
+        rest = r;
+    }
+    out
+}
+
+/// Row `y` of three planes that start at row `y0`.
+fn rows_at<'a>(planes: &'a [&mut [f32]; 3], y0: usize, y: usize, hw: usize) -> [&'a [f32]; 3] {
+    let r = (y - y0) * hw..(y - y0 + 1) * hw;
+    [&planes[0][r.clone()], &planes[1][r.clone()], &planes[2][r]]
+}
+
+/// One band of [`sweep`]: its rows `y0..y1` of both colours, and copies of
+/// the black rows just above and below it (`None` off the grid).
+struct Band<'a> {
+    y0: usize,
+    y1: usize,
+    red: [&'a mut [f32]; 3],
+    black: [&'a mut [f32]; 3],
+    halo: &'a [Option<[Vec<f32>; 3]>; 2],
+}
+
+impl Band<'_> {
+    /// Every red row, and every black row but the first and the last.
+    fn run(self, p: &UnitProblem, zeros: &[f32]) {
+        let Band {
+            y0,
+            y1,
+            mut red,
+            mut black,
+            halo,
+        } = self;
+        let hw = p.i.hw;
+        let mut tmp = Vec::new();
+        let halo_rows = |i: usize| -> [&[f32]; 3] {
+            halo[i]
+                .as_ref()
+                .map_or([zeros; 3], |v| [&v[0][..], &v[1][..], &v[2][..]])
+        };
+        for y in y0..y1 {
+            let up = if y == y0 {
+                halo_rows(0)
+            } else {
+                rows_at(&black, y0, y - 1, hw)
+            };
+            let down = if y + 1 == y1 {
+                halo_rows(1)
+            } else {
+                rows_at(&black, y0, y + 1, hw)
+            };
+            let same = rows_at(&black, y0, y, hw);
+            let r = (y - y0) * hw..(y - y0 + 1) * hw;
+            let [rx, ry, rz] = &mut red;
+            update_row(
+                p,
+                0,
+                y,
+                [&mut rx[r.clone()], &mut ry[r.clone()], &mut rz[r]],
+                [up, same, down],
+                &mut tmp,
+            );
+            // Black row y − 1, when it is not the band's first row, now that
+            // its red neighbours are final and red row y has read it.
+            if y >= y0 + 2 {
+                let yb = y - 1;
+                let inputs = [
+                    rows_at(&red, y0, yb - 1, hw),
+                    rows_at(&red, y0, yb, hw),
+                    rows_at(&red, y0, yb + 1, hw),
+                ];
+                let r = (yb - y0) * hw..(yb - y0 + 1) * hw;
+                let [bx, by, bz] = &mut black;
+                update_row(
+                    p,
+                    1,
+                    yb,
+                    [&mut bx[r.clone()], &mut by[r.clone()], &mut bz[r]],
+                    inputs,
+                    &mut tmp,
+                );
+            }
+        }
+    }
+}
+
+/// The reference order: every red row, then every black row.
+pub fn sweep_by_colour(p: &UnitProblem, st: &mut UnitState) {
+    if p.i.hw == 0 {
+        return;
+    }
+    colour_pass(p, st, 0, None);
+    colour_pass(p, st, 1, None);
+}
+
+/// Updates colour `c`'s rows (those marked in `only`, or all) in parallel.
+fn colour_pass(p: &UnitProblem, st: &mut UnitState, c: usize, only: Option<&[bool]>) {
+    let (h, hw) = (p.i.h, p.i.hw);
+    let zeros = vec![0f32; hw];
+    let [sx, sy, sz] = &mut st.n;
+    let (mx, ox) = split_pair(&mut sx.c, c);
+    let (my, oy) = split_pair(&mut sy.c, c);
+    let (mz, oz) = split_pair(&mut sz.c, c);
+    let rpt = if only.is_some() { 1 } else { rows_per_task(hw) };
+    mx.par_chunks_mut(hw)
+        .zip(my.par_chunks_mut(hw))
+        .zip(mz.par_chunks_mut(hw))
+        .enumerate()
+        .with_min_len(rpt)
+        .filter(|(y, _)| only.is_none_or(|o| o[*y]))
+        .for_each_init(Vec::new, |tmp, (y, ((rx, ry), rz))| {
+            fn row(a: &[f32], yy: usize, hw: usize) -> &[f32] {
+                &a[yy * hw..(yy + 1) * hw]
+            }
+            let other = |yy: Option<usize>| -> [&[f32]; 3] {
+                yy.filter(|&yy| yy < h).map_or([&zeros[..]; 3], |yy| {
+                    [row(ox, yy, hw), row(oy, yy, hw), row(oz, yy, hw)]
+                })
+            };
+            let inputs = [other(y.checked_sub(1)), other(Some(y)), other(Some(y + 1))];
+            update_row(p, c, y, [rx, ry, rz], inputs, tmp);
+        });
 }
 
 fn split_pair(c: &mut [Vec<f32>; 2], which: usize) -> (&mut Vec<f32>, &Vec<f32>) {
@@ -389,6 +588,7 @@ mod tests {
                 l,
                 lambda,
                 1.0,
+                &mut Vec::new(),
             );
             let b = [
                 ival * l[0] + lambda * s[0],
@@ -401,6 +601,42 @@ mod tests {
             let ours = nl * nl - 2.0 * nb;
             assert!((v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - 1.0).abs() < 1e-5);
             assert!(ours <= brute(b, l) + 1e-4, "{ours} vs {}", brute(b, l));
+        }
+    }
+
+    /// The state's bits, plane by plane.
+    fn bits(st: &UnitState) -> Vec<u32> {
+        st.n.iter()
+            .flat_map(|s| s.c.iter().flatten().map(|v| v.to_bits()))
+            .collect()
+    }
+
+    #[test]
+    fn the_one_pass_sweep_is_the_colour_by_colour_sweep_bit_for_bit() {
+        // Odd and even widths (padding), bands of one row up to the whole grid,
+        // over-relaxed and not.
+        for (w, h, omega) in [(37, 23, 1.7f32), (36, 17, 1.0), (1, 9, 1.7), (64, 5, 1.3)] {
+            let shading: Vec<f32> = (0..w * h)
+                .map(|i| 0.5 + 0.4 * ((i % w) as f32 * 0.7).sin() * ((i / w) as f32 * 0.4).cos())
+                .collect();
+            let mut p = problem(w, h, &shading, [-0.45, -0.55, 0.70], 0.5);
+            p.omega = omega;
+            let mut reference = UnitState::flat(w, h);
+            for _ in 0..6 {
+                sweep_by_colour(&p, &mut reference);
+            }
+            for nb in [1, 2, 3, 7, h] {
+                let mut st = UnitState::flat(w, h);
+                for _ in 0..6 {
+                    sweep_in_bands(&p, &mut st, nb);
+                }
+                assert!(bits(&st) == bits(&reference), "{w}×{h}, {nb} bands");
+            }
+            let mut st = UnitState::flat(w, h);
+            for _ in 0..6 {
+                sweep(&p, &mut st);
+            }
+            assert!(bits(&st) == bits(&reference), "{w}×{h}, default bands");
         }
     }
 
