@@ -395,8 +395,9 @@ impl Lanes {
         )
     }
 
-    /// Sets lane `l` to a free pixel of arcs `arc` and normal `n`.
-    #[inline(always)]
+    /// Sets lane `l` to a free pixel of arcs `arc` and normal `n` (the
+    /// tests' way in; the sweep writes the lanes in [`fill_lanes`]).
+    #[cfg(test)]
     fn set(&mut self, l: usize, arc: [f32; 4], n: [f32; 3], loc: &Local) {
         self.free[l] = true;
         for (c, &a) in arc.iter().enumerate() {
@@ -540,6 +541,22 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                 };
                 let up = (y > 0).then(|| (rows(y - 1), edges.d.row(o, y - 1)));
                 let down = (y + 1 < h).then(|| rows(y + 1));
+                let row = RowInputs {
+                    t,
+                    w: field.y.w,
+                    fl,
+                    yv,
+                    dg,
+                    zs,
+                    zo,
+                    nor,
+                    aor,
+                    er_s,
+                    er_o,
+                    ed_s,
+                    up,
+                    down,
+                };
                 let mut ch = 0.0f64;
                 // One set of lanes per row: each chunk clears `free` and
                 // writes every field of its free lanes; the other lanes keep
@@ -548,79 +565,7 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
                 let mut k0 = 0;
                 while k0 < hw {
                     let m = (hw - k0).min(LANES);
-                    x.free = [false; LANES];
-                    for (l, k) in (k0..k0 + m).enumerate() {
-                        if fl[k] & FREE == 0 {
-                            continue;
-                        }
-                        let zi = zs[k];
-                        let mut sum = [0f32; 3];
-                        let mut add = |v: [f32; 3]| {
-                            sum[0] += v[0];
-                            sum[1] += v[1];
-                            sum[2] += v[2];
-                        };
-                        let (kl, kr) = ((k + t).checked_sub(1), k + t);
-                        let mut ex = [Edge::default(); 2];
-                        let mut ey = [Edge::default(); 2];
-                        if let Some(kl) = kl {
-                            add(nor[kl]);
-                            if er_o[kl] {
-                                let a = aor[kl];
-                                ex[0] = Edge {
-                                    on: 1.0,
-                                    dz: zi - zo[kl],
-                                    s: a[0],
-                                    c: a[1],
-                                };
-                            }
-                        }
-                        if kr < hw && (2 * k + t + 1) < field.y.w {
-                            add(nor[kr]);
-                            if er_s[k] {
-                                let a = aor[kr];
-                                ex[1] = Edge {
-                                    on: 1.0,
-                                    dz: zo[kr] - zi,
-                                    s: a[0],
-                                    c: a[1],
-                                };
-                            }
-                        }
-                        if let Some(((zu, nu, au), eu)) = up {
-                            add(nu[k]);
-                            if eu[k] {
-                                let a = au[k];
-                                ey[0] = Edge {
-                                    on: 1.0,
-                                    dz: zu[k] - zi,
-                                    s: a[2],
-                                    c: a[3],
-                                };
-                            }
-                        }
-                        if let Some((zd, nd, ad)) = down {
-                            add(nd[k]);
-                            if ed_s[k] {
-                                let a = ad[k];
-                                ey[1] = Edge {
-                                    on: 1.0,
-                                    dz: zi - zd[k],
-                                    s: a[2],
-                                    c: a[3],
-                                };
-                            }
-                        }
-                        let loc = Local {
-                            y: yv[k],
-                            shadow: fl[k] & SHADOWED != 0,
-                            sum,
-                            degree: dg[k],
-                            ex,
-                            ey,
-                        };
-                        x.set(l, arow[k], nrow[k], &loc);
-                    }
+                    fill_lanes(&mut x, &row, k0..k0 + m, arow, nrow);
                     if x.free.iter().any(|&f| f) {
                         let moved = update_lanes(&x, wt);
                         for (l, k) in (k0..k0 + m).enumerate() {
@@ -639,6 +584,133 @@ pub fn n_sweep(field: &Field, edges: &Edges, st: &mut State, wt: &Weights) -> f6
         change += rows.iter().sum::<f64>();
     }
     change
+}
+
+/// The rows of the inputs one row of the N sweep reads (see [`n_sweep`]):
+/// its colour's flags, brightness, degrees and heights; the other colour's
+/// heights, normals and arcs in the same row; the right edges of both
+/// colours and its own down edges; and the other colour's rows above (with
+/// their down edges) and below, where they exist. `t` is the row's shift,
+/// `w` the grid's width.
+struct RowInputs<'a> {
+    t: usize,
+    w: usize,
+    fl: &'a [u8],
+    yv: &'a [f32],
+    dg: &'a [f32],
+    zs: &'a [f32],
+    zo: &'a [f32],
+    nor: &'a [[f32; 3]],
+    aor: &'a [[f32; 4]],
+    er_s: &'a [bool],
+    er_o: &'a [bool],
+    ed_s: &'a [bool],
+    #[allow(clippy::type_complexity)]
+    up: Option<((&'a [f32], &'a [[f32; 3]], &'a [[f32; 4]]), &'a [bool])>,
+    #[allow(clippy::type_complexity)]
+    down: Option<(&'a [f32], &'a [[f32; 3]], &'a [[f32; 4]])>,
+}
+
+/// Gathers the free pixels `ks` of a row into the lanes (lane `l` for entry
+/// `ks.start + l`): their arcs, normals, data and the four edges to the
+/// other colour. Vectorised clones like [`update_lanes`]'s.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn fill_lanes<'a>(
+    x: &mut Lanes,
+    r: &RowInputs<'a>,
+    ks: std::ops::Range<usize>,
+    arow: &[[f32; 4]],
+    nrow: &[[f32; 3]],
+) {
+    let RowInputs {
+        t,
+        w,
+        fl,
+        yv,
+        dg,
+        zs,
+        zo,
+        nor,
+        aor,
+        er_s,
+        er_o,
+        ed_s,
+        up,
+        down,
+    } = *r;
+    let hw = fl.len();
+    x.free = [false; LANES];
+    for (l, k) in ks.enumerate() {
+        if fl[k] & FREE == 0 {
+            continue;
+        }
+        // Straight into the lanes (an edge that is off or
+        // missing is all zeros, as `Edge::default()`).
+        let zi = zs[k];
+        let mut sum = [0f32; 3];
+        let mut add = |v: [f32; 3]| {
+            sum[0] += v[0];
+            sum[1] += v[1];
+            sum[2] += v[2];
+        };
+        let (kl, kr) = ((k + t).checked_sub(1), k + t);
+        let mut put = |e: usize, on: bool, dz: f32, s: f32, c: f32| {
+            let f = |v: f32| if on { v } else { 0.0 };
+            x.edge[e][0][l] = f(1.0);
+            x.edge[e][1][l] = f(dz);
+            x.edge[e][2][l] = f(s);
+            x.edge[e][3][l] = f(c);
+        };
+        match kl {
+            Some(kl) => {
+                add(nor[kl]);
+                let a = aor[kl];
+                put(0, er_o[kl], zi - zo[kl], a[0], a[1]);
+            }
+            None => put(0, false, 0.0, 0.0, 0.0),
+        }
+        if kr < hw && (2 * k + t + 1) < w {
+            add(nor[kr]);
+            let a = aor[kr];
+            put(1, er_s[k], zo[kr] - zi, a[0], a[1]);
+        } else {
+            put(1, false, 0.0, 0.0, 0.0);
+        }
+        match up {
+            Some(((zu, nu, au), eu)) => {
+                add(nu[k]);
+                let a = au[k];
+                put(2, eu[k], zu[k] - zi, a[2], a[3]);
+            }
+            None => put(2, false, 0.0, 0.0, 0.0),
+        }
+        match down {
+            Some((zd, nd, ad)) => {
+                add(nd[k]);
+                let a = ad[k];
+                put(3, ed_s[k], zi - zd[k], a[2], a[3]);
+            }
+            None => put(3, false, 0.0, 0.0, 0.0),
+        }
+        x.free[l] = true;
+        for (plane, v) in x.arc.iter_mut().zip(arow[k]) {
+            plane[l] = v;
+        }
+        for ((plane, sp), (v, sv)) in
+            x.n.iter_mut()
+                .zip(&mut x.sum)
+                .zip(nrow[k].into_iter().zip(sum))
+        {
+            plane[l] = v;
+            sp[l] = sv;
+        }
+        x.y[l] = yv[k];
+        x.shadow[l] = fl[k] & SHADOWED != 0;
+        x.degree[l] = dg[k];
+    }
 }
 
 /// The energy terms `(data, smoothness, Eq. 16)` of a state (unweighted
