@@ -625,38 +625,22 @@ fn fill_lanes<'a>(
     arow: &[[f32; 4]],
     nrow: &[[f32; 3]],
 ) {
-    let RowInputs {
-        t,
-        w,
-        fl,
-        yv,
-        dg,
-        zs,
-        zo,
-        nor,
-        aor,
-        er_s,
-        er_o,
-        ed_s,
-        up,
-        down,
-    } = *r;
-    let hw = fl.len();
+    let hw = r.fl.len();
     x.free = [false; LANES];
     for (l, k) in ks.enumerate() {
-        if fl[k] & FREE == 0 {
+        if r.fl[k] & FREE == 0 {
             continue;
         }
         // Straight into the lanes (an edge that is off or
         // missing is all zeros, as `Edge::default()`).
-        let zi = zs[k];
+        let zi = r.zs[k];
         let mut sum = [0f32; 3];
         let mut add = |v: [f32; 3]| {
             sum[0] += v[0];
             sum[1] += v[1];
             sum[2] += v[2];
         };
-        let (kl, kr) = ((k + t).checked_sub(1), k + t);
+        let (kl, kr) = ((k + r.t).checked_sub(1), k + r.t);
         let mut put = |e: usize, on: bool, dz: f32, s: f32, c: f32| {
             let f = |v: f32| if on { v } else { 0.0 };
             x.edge[e][0][l] = f(1.0);
@@ -666,20 +650,20 @@ fn fill_lanes<'a>(
         };
         match kl {
             Some(kl) => {
-                add(nor[kl]);
-                let a = aor[kl];
-                put(0, er_o[kl], zi - zo[kl], a[0], a[1]);
+                add(r.nor[kl]);
+                let a = r.aor[kl];
+                put(0, r.er_o[kl], zi - r.zo[kl], a[0], a[1]);
             }
             None => put(0, false, 0.0, 0.0, 0.0),
         }
-        if kr < hw && (2 * k + t + 1) < w {
-            add(nor[kr]);
-            let a = aor[kr];
-            put(1, er_s[k], zo[kr] - zi, a[0], a[1]);
+        if kr < hw && (2 * k + r.t + 1) < r.w {
+            add(r.nor[kr]);
+            let a = r.aor[kr];
+            put(1, r.er_s[k], r.zo[kr] - zi, a[0], a[1]);
         } else {
             put(1, false, 0.0, 0.0, 0.0);
         }
-        match up {
+        match r.up {
             Some(((zu, nu, au), eu)) => {
                 add(nu[k]);
                 let a = au[k];
@@ -687,11 +671,11 @@ fn fill_lanes<'a>(
             }
             None => put(2, false, 0.0, 0.0, 0.0),
         }
-        match down {
+        match r.down {
             Some((zd, nd, ad)) => {
                 add(nd[k]);
                 let a = ad[k];
-                put(3, ed_s[k], zi - zd[k], a[2], a[3]);
+                put(3, r.ed_s[k], zi - zd[k], a[2], a[3]);
             }
             None => put(3, false, 0.0, 0.0, 0.0),
         }
@@ -707,9 +691,9 @@ fn fill_lanes<'a>(
             plane[l] = v;
             sp[l] = sv;
         }
-        x.y[l] = yv[k];
-        x.shadow[l] = fl[k] & SHADOWED != 0;
-        x.degree[l] = dg[k];
+        x.y[l] = r.yv[k];
+        x.shadow[l] = r.fl[k] & SHADOWED != 0;
+        x.degree[l] = r.dg[k];
     }
 }
 

@@ -46,8 +46,9 @@
 //!
 //! **Cost.** The default mode runs to convergence (mean normal change below
 //! `tolerance_deg` per outer iteration): a second or two for a 200 px
-//! segment, 1.0–1.5 s for the four objects of a 1368×912 preview (2 vCPU);
-//! a larger `tolerance_deg` or a smaller `max_iterations` trades accuracy for time.
+//! segment, about 1 s (0.96–1.6 s, with the host's load) for the four
+//! objects of a 1368×912 preview (2 vCPU); a larger `tolerance_deg` or a
+//! smaller `max_iterations` trades accuracy for time.
 //! Mode `paper` takes about a tenth of a second on that preview.
 
 pub mod coarsest;
