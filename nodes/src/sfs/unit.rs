@@ -12,9 +12,14 @@
 //! equation `|b_⊥|²/μ² + (b·L̂)²/(|L|² + μ)² = 1` (the Lagrange condition
 //! `(L Lᵀ + μ I) N = b`). The root lies in `[max(|b_⊥|, |b| − |L|²), |b|]`;
 //! Newton's method from the left end converges monotonically (the function
-//! is convex and decreasing); [`NEWTON`] steps suffice because the result is normalised, so
-//! an error in `μ` only enters to second order. The peer's projected Jacobi
-//! uses the same formula with `μ = λ dᵢ`, which is not the minimiser.
+//! is convex and decreasing). [`NEWTON`] steps are taken, so the update is the
+//! minimiser only up to that convergence: measured in `f64` over 200 k
+//! sampled pixels, the direction is within 0.02–0.06° of the exact one on
+//! average at λ 0.5 (0.2° at λ 0.1), but up to a few degrees where `b` is
+//! short and nearly along `L`; the energy lost is 10⁻⁶–10⁻⁵ per pixel on
+//! average (DECISIONS.md). A third step would cost a division per pixel.
+//! The peer's projected Jacobi uses the same formula with `μ = λ dᵢ`, which
+//! is not the minimiser.
 //!
 //! **Order.** Red-black Gauss–Seidel in the split layout of
 //! [`super::split`], normals stored as three planes, so a colour's update is
@@ -71,7 +76,7 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]))
 }
 
-/// One colour's row: the exact unit minimiser of every pixel.
+/// One colour's row: every pixel's unit minimiser (to [`NEWTON`] steps).
 #[allow(clippy::too_many_arguments)]
 // The first target the CPU has wins (multiversion checks them in order):
 // the widest comes first.
