@@ -350,33 +350,6 @@ impl HeightSystem {
         self.rhs_from_steps_into(&qx, &qy, b);
     }
 
-    /// `Σ_e ((zⱼ − zᵢ) − q_e)²` over the edges.
-    pub fn energy(&self, z: &Split<f32>, arcs: &Split<[f32; 4]>) -> f64 {
-        let code = self.code();
-        let (w, h) = (self.w, self.h);
-        let rows: Vec<f64> = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                let mut e = 0.0f64;
-                for x in 0..w {
-                    let (zi, a, cd) = (z.get(x, y), arcs.get(x, y), code.get(x, y));
-                    if cd & RIGHT != 0 {
-                        let n = arcs.get(x + 1, y);
-                        let r = z.get(x + 1, y) - zi + half_tan(a[0], a[1], n[0], n[1]);
-                        e += f64::from(r * r);
-                    }
-                    if cd & DOWN != 0 {
-                        let n = arcs.get(x, y + 1);
-                        let r = z.get(x, y + 1) - zi - half_tan(a[2], a[3], n[2], n[3]);
-                        e += f64::from(r * r);
-                    }
-                }
-                e
-            })
-            .collect();
-        rows.iter().sum()
-    }
-
     /// The arc height steps of every edge from row-major normals: `qx` of
     /// the edge to the right (`−tan((αᵢ + αⱼ)/2)`), `qy` of the edge down
     /// (`+tan((βᵢ + βⱼ)/2)`), 0 where there is no edge. Each normal's arcs

@@ -435,15 +435,18 @@ pub fn solve_segment(
             ],
         };
         let mut sys = prep.sys;
+        // The edges' steps once, for the right-hand side and the Eq. 16 energy.
+        let (mut qx, mut qy) = (Split::filled(w, h, 0f32), Split::filled(w, h, 0f32));
+        sys.steps_into(&arc, &mut qx, &mut qy);
         let mut b = Split::filled(w, h, 0f32);
-        sys.rhs_into(&arc, &mut b);
+        sys.rhs_from_steps_into(&qx, &qy, &mut b);
         let mut z = problem::split_of(w, h, 0.0, &z0);
         // The heights stop where `heights_from_normals` does (1e-4, measured in
         // its module doc); 1e-5 here took a quarter more iterations for a
         // height map within one 16-bit step (DECISIONS.md).
         let ho = heights::HeightsOptions::default();
         let rep = sys.solve(&b, &mut z, ho.tolerance, ho.max_iterations, |_| check(0.95))?;
-        let e16 = sys.energy(&z, &arc);
+        let e16 = sys.energy_steps(&z, &qx, &qy);
         stats.push(LevelStats {
             size: (w, h),
             iterations: sweeps,

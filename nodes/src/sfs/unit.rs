@@ -363,6 +363,18 @@ fn rows_at<'a>(planes: &'a [&mut [f32]; 3], y0: usize, y: usize, hw: usize) -> [
     [&planes[0][r.clone()], &planes[1][r.clone()], &planes[2][r]]
 }
 
+/// [`rows_at`], to write.
+fn rows_at_mut<'a>(
+    planes: &'a mut [&mut [f32]; 3],
+    y0: usize,
+    y: usize,
+    hw: usize,
+) -> [&'a mut [f32]; 3] {
+    let r = (y - y0) * hw..(y - y0 + 1) * hw;
+    let [a, b, c] = planes;
+    [&mut a[r.clone()], &mut b[r.clone()], &mut c[r]]
+}
+
 /// One band of [`sweep`]: its rows `y0..y1` of both colours, and copies of
 /// the black rows just above and below it (`None` off the grid).
 struct Band<'a> {
@@ -402,16 +414,8 @@ impl Band<'_> {
                 rows_at(&black, y0, y + 1, hw)
             };
             let same = rows_at(&black, y0, y, hw);
-            let r = (y - y0) * hw..(y - y0 + 1) * hw;
-            let [rx, ry, rz] = &mut red;
-            update_row(
-                p,
-                0,
-                y,
-                [&mut rx[r.clone()], &mut ry[r.clone()], &mut rz[r]],
-                [up, same, down],
-                &mut tmp,
-            );
+            let out = rows_at_mut(&mut red, y0, y, hw);
+            update_row(p, 0, y, out, [up, same, down], &mut tmp);
             // Black row y − 1, when it is not the band's first row, now that
             // its red neighbours are final and red row y has read it.
             if y >= y0 + 2 {
@@ -421,16 +425,8 @@ impl Band<'_> {
                     rows_at(&red, y0, yb, hw),
                     rows_at(&red, y0, yb + 1, hw),
                 ];
-                let r = (yb - y0) * hw..(yb - y0 + 1) * hw;
-                let [bx, by, bz] = &mut black;
-                update_row(
-                    p,
-                    1,
-                    yb,
-                    [&mut bx[r.clone()], &mut by[r.clone()], &mut bz[r]],
-                    inputs,
-                    &mut tmp,
-                );
+                let out = rows_at_mut(&mut black, y0, yb, hw);
+                update_row(p, 1, yb, out, inputs, &mut tmp);
             }
         }
     }
