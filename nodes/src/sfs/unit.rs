@@ -198,9 +198,10 @@ fn row_update(
         let iv = &ival[lo..hi];
         let (ox, oy, oz) = (&mut ox[lo..hi], &mut oy[lo..hi], &mut oz[lo..hi]);
         // Two passes over the row: the minimisers' directions, then the
-        // relaxation. Each loop is a shorter chain of roots and divisions, so
-        // more vectors are in flight: 200 sweeps at 1 MP ≈ 8 % faster than
-        // one loop (and 25 % on 2026-12-23). Same arithmetic per pixel, so
+        // relaxation. Measured: 200 sweeps at 1 MP ≈ 8 % faster than one
+        // loop (and 25 % on 2026-12-23); why is not established (shorter
+        // dependency chains was the guess; the roots and divisions are not
+        // the bound, DECISIONS.md). Same arithmetic per pixel, so
         // the same bits. The scratch rows are the caller's, reused from row
         // to row (clearing them was 5 % of a sweep at 1 MP), and 64 bytes
         // apart so they fall on different cache sets.
