@@ -347,3 +347,59 @@ fn cache_budget_is_respected_and_evicted_entries_recompute() {
         Some("not in the cache (evicted, or an export)")
     );
 }
+
+/// Every node runs once per evaluation, however fast its inputs finish. The
+/// engine once spawned the nodes whose inputs it found done while it was
+/// still starting the sources: a node that became ready during that loop
+/// (its input a cache hit) ran twice, counted its dependents down twice, and
+/// a dependent then started before its other, slow input was done and was
+/// reported `Cancelled`. It was seen in about one in three runs of the long
+/// parameter-extremes test (a few hundred evaluations each), never here: this
+/// test puts many fast pairs in that window (each `d` follows a cached
+/// source `s` and feeds an `e` that also waits for `slow`) and checks the
+/// invariant, but did not hit the race on the old code in the runs made.
+#[test]
+fn a_node_whose_inputs_finish_during_start_up_runs_once() {
+    let mut g = test_graph();
+    add(&mut g, "slow", "t_slow");
+    g.set_param("slow", "steps", ParamValue::Int(2)).unwrap();
+    let pairs = 600;
+    for i in 0..pairs {
+        let (s, d, e) = (format!("s{i:02}"), format!("d{i:02}"), format!("e{i:02}"));
+        add(&mut g, &s, "t_sum");
+        add(&mut g, &d, "t_sum");
+        add(&mut g, &e, "t_sum");
+        g.connect(&format!("{s}.out"), &format!("{d}.a")).unwrap();
+        g.connect(&format!("{d}.out"), &format!("{e}.a")).unwrap();
+        g.connect("slow.out", &format!("{e}.b")).unwrap();
+    }
+    let engine = Engine::new(EngineConfig::default());
+    let finished = Mutex::new(Vec::new());
+    let on_event = |e: &Event| {
+        if let Event::Finished { node, .. } | Event::Failed { node, .. } = e {
+            finished.lock().unwrap().push(node.clone());
+        }
+    };
+    for round in 0..10 {
+        // A fresh `slow` each round: `s` and `d` are cache hits, `e` waits.
+        g.set_param("slow", "steps", ParamValue::Int(2 + round))
+            .unwrap();
+        let mut req = Request::new(&g);
+        req.targets = all_ports(&g);
+        req.events = Some(&on_event);
+        let ev = engine.evaluate(&req).unwrap();
+        let bad: Vec<_> = ev
+            .nodes
+            .iter()
+            .filter(|(_, r)| !matches!(r.status, Status::Computed | Status::Cached))
+            .map(|(id, r)| format!("{id}: {:?}", r.status))
+            .collect();
+        assert!(bad.is_empty(), "round {round}: {bad:?}");
+        let mut seen = std::mem::take(&mut *finished.lock().unwrap());
+        seen.sort();
+        let n = seen.len();
+        seen.dedup();
+        assert_eq!(seen.len(), n, "round {round}: a node finished twice");
+        assert_eq!(n, g.nodes.len(), "round {round}: every node finishes once");
+    }
+}

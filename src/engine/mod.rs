@@ -492,12 +492,22 @@ impl Engine {
         // Phase 2: run, each node as soon as its inputs are done.
         let results: Vec<OnceLock<Outcome>> =
             (0..prepared.len()).map(|_| OnceLock::new()).collect();
+        // The nodes without inputs to wait for are chosen before any of them
+        // runs: a node that becomes ready while this loop is still going
+        // (its inputs cache hits that finished in microseconds) would
+        // otherwise be spawned a second time here, and its two runs would
+        // count down its dependents twice, starting them before their other
+        // inputs were done (seen as `Cancelled`).
+        let ready: Vec<usize> = prepared
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.pending.load(Ordering::Acquire) == 0)
+            .map(|(i, _)| i)
+            .collect();
         rayon::scope(|s| {
-            for (i, p) in prepared.iter().enumerate() {
-                if p.pending.load(Ordering::Acquire) == 0 {
-                    let (prepared, results) = (&prepared, &results);
-                    s.spawn(move |s| self.run_node(i, prepared, results, req, s));
-                }
+            for i in ready {
+                let (prepared, results) = (&prepared, &results);
+                s.spawn(move |s| self.run_node(i, prepared, results, req, s));
             }
         });
 
