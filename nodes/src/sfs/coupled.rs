@@ -54,7 +54,9 @@ const N_SWEEPS: usize = 1;
 /// A CG step never raises `E`, which is quadratic in `z`. (Before momentum
 /// an inexact z step lagged behind the normals and stopped the level early:
 /// at a residual of 1e-3 the frontal sphere's error rose to 1.3°.) The
-/// output's final height solve is to 1e-5.
+/// output's final height solve is to 1e-5. The step is
+/// [`HeightSystem::step`], a solve without its set-up passes
+/// (DECISIONS.md).
 pub const Z_STEPS: usize = 1;
 
 /// The z step's CG stops earlier if the relative residual falls below this.
@@ -802,7 +804,7 @@ pub fn solve_level(
         }
         sys.steps_into(&st.arc, &mut qx, &mut qy);
         sys.rhs_from_steps_into(&qx, &qy, &mut b);
-        let r = sys.solve(&b, &mut st.z, Z_TOL, Z_STEPS, |_| Ok::<(), NodeError>(()))?;
+        let r = sys.step(&b, &mut st.z, Z_TOL, Z_STEPS);
         rep.cg += r.iterations;
         rep.outer = k + 1;
         rep.last_change_deg = ch * per;

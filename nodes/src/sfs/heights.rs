@@ -558,6 +558,26 @@ impl HeightSystem {
         self.solve_owned(b, z, tol, max_iterations, check)
     }
 
+    /// [`HeightSystem::solve`] for the coupled mode's z steps, with six of
+    /// its passes fewer ([`Multigrid::step_projected`]): `b` is neither
+    /// copied nor made consistent first (the residual's mean is removed,
+    /// the same in exact arithmetic), and `z` is not centred first. It must
+    /// come in with zero mean per component, as the last step left it (or a
+    /// linear combination of such states, as momentum makes), and it leaves
+    /// with zero mean again, so the drift `solve` guards against cannot
+    /// build up.
+    pub fn step(
+        &mut self,
+        b: &Split<f32>,
+        z: &mut Split<f32>,
+        tol: f64,
+        max_iterations: usize,
+    ) -> SolveReport {
+        let rep = self.mg.step_projected(b, z, tol, max_iterations, &self.ns);
+        self.ns.remove_means(z);
+        rep
+    }
+
     /// [`HeightSystem::solve`] consuming `b`.
     fn solve_owned<E>(
         &mut self,
