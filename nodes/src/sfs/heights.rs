@@ -559,9 +559,10 @@ impl HeightSystem {
     }
 
     /// [`HeightSystem::solve`] for the coupled mode's z steps, with six of
-    /// its passes fewer ([`Multigrid::step_projected`]): `b` is neither
-    /// copied nor made consistent first (the residual's mean is removed,
-    /// the same in exact arithmetic), and `z` is not centred first. It must
+    /// its passes fewer ([`Multigrid::solve_projected`] straight on `b`):
+    /// `b` is neither copied nor made consistent first (the residual's mean
+    /// is removed, the same in exact arithmetic), and `z` is not centred
+    /// first; no cancellation check. It must
     /// come in with zero mean per component, as the last step left it (or a
     /// linear combination of such states, as momentum makes), and it leaves
     /// with zero mean again, so the drift `solve` guards against cannot
@@ -573,7 +574,14 @@ impl HeightSystem {
         tol: f64,
         max_iterations: usize,
     ) -> SolveReport {
-        let rep = self.mg.step_projected(b, z, tol, max_iterations, &self.ns);
+        let never = |_| Ok::<(), std::convert::Infallible>(());
+        let rep = match self
+            .mg
+            .solve_projected(b, z, tol, max_iterations, never, Some(&self.ns))
+        {
+            Ok(rep) => rep,
+            Err(e) => match e {},
+        };
         self.ns.remove_means(z);
         rep
     }

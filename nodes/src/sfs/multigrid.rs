@@ -1414,8 +1414,18 @@ impl Multigrid {
         check: impl FnMut(usize) -> Result<(), E>,
         ns: Option<&NullSpace>,
     ) -> Result<SolveReport, E> {
-        let b = self.copy_of(b);
-        self.solve_projected_owned(b, z, tol, max_iterations, check, ns)
+        let (w, h) = self.fine.size();
+        let bnorm = dot(b, b).sqrt();
+        if bnorm == 0.0 || w * h == 0 {
+            return Ok(SolveReport::default());
+        }
+        // r = b − A z in one pass, into a buffer of the pool (`b` is not
+        // copied; the same arithmetic as the in-place residual of
+        // `solve_projected_owned`).
+        let mut r = self.buffer();
+        self.apply_into(z, &mut r, Some(b));
+        let ap = self.buffer();
+        self.cg(bnorm, r, ap, z, tol, max_iterations, check, ns)
     }
 
     /// A fine-level buffer of zeros (from the pool when it has one).
@@ -1482,36 +1492,6 @@ impl Multigrid {
                 .for_each(|(r, a)| r.iter_mut().zip(a).for_each(|(r, &a)| *r -= a));
         }
         self.cg(bnorm, b, ap, z, tol, max_iterations, check, ns)
-    }
-
-    /// [`Multigrid::solve_projected`] without a solve's set-up passes, for
-    /// the coupled mode's z steps (one iteration per outer iteration): `b`
-    /// is not copied, and its mean is not removed first (the residual's
-    /// is, which is the same in exact arithmetic). `z` is used as it is, so
-    /// the caller keeps its means at zero ([`super::heights::HeightSystem::step`]).
-    /// The cancellation check and its error type are gone too.
-    pub fn step_projected(
-        &mut self,
-        b: &Split<f32>,
-        z: &mut Split<f32>,
-        tol: f64,
-        max_iterations: usize,
-        ns: &NullSpace,
-    ) -> SolveReport {
-        let (w, h) = self.fine.size();
-        let bnorm = dot(b, b).sqrt();
-        if bnorm == 0.0 || w * h == 0 {
-            return SolveReport::default();
-        }
-        // r = b − A z in one pass.
-        let mut r = self.buffer();
-        self.apply_into(z, &mut r, Some(b));
-        let ap = self.buffer();
-        let never = |_| Ok::<(), std::convert::Infallible>(());
-        match self.cg(bnorm, r, ap, z, tol, max_iterations, never, Some(ns)) {
-            Ok(rep) => rep,
-            Err(e) => match e {},
-        }
     }
 
     /// The conjugate-gradient iterations from the residual `r` (`ap`:
