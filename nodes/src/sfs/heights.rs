@@ -109,6 +109,36 @@ pub fn half_tan(sa: f32, ca: f32, sb: f32, cb: f32) -> f32 {
     }
 }
 
+/// One row of [`HeightSystem::steps_into`] (shift `t`, edge bits `cr`; the
+/// arcs of the row, of the other colour's same row and of its next row).
+/// Vector clones, as the multigrid's rows.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn steps_row(
+    t: usize,
+    cr: &[u8],
+    me: &[[f32; 4]],
+    right: &[[f32; 4]],
+    down: &[[f32; 4]],
+    xrow: &mut [f32],
+    yrow: &mut [f32],
+) {
+    let hw = me.len();
+    for k in 0..hw {
+        let (a, cd) = (me[k], cr[k]);
+        // Clamped: the last entry of a row with t = 1 has no right
+        // neighbour, nor a right edge.
+        let n = right[(k + t).min(hw - 1)];
+        let sx = -half_tan(a[0], a[1], n[0], n[1]);
+        xrow[k] = if cd & RIGHT != 0 { sx } else { 0.0 };
+        let n = down[k];
+        let sy = half_tan(a[2], a[3], n[2], n[3]);
+        yrow[k] = if cd & DOWN != 0 { sy } else { 0.0 };
+    }
+}
+
 /// The Eq. 16 system of one domain, built once and solved for many
 /// right-hand sides.
 #[derive(Clone, Debug)]
@@ -448,20 +478,10 @@ impl HeightSystem {
                 .enumerate()
                 .with_min_len(rows_per_task(hw))
                 .for_each(|(y, (xrow, yrow))| {
-                    let t = shift(c, y);
-                    let (me, cr, right) = (arcs.row(c, y), code.row(c, y), arcs.row(o, y));
+                    let right = arcs.row(o, y);
                     let down = if y + 1 < h { arcs.row(o, y + 1) } else { right };
-                    for k in 0..hw {
-                        let (a, cd) = (me[k], cr[k]);
-                        // Clamped: the last entry of a row with t = 1 has no
-                        // right neighbour, nor a right edge.
-                        let n = right[(k + t).min(hw - 1)];
-                        let sx = -half_tan(a[0], a[1], n[0], n[1]);
-                        xrow[k] = if cd & RIGHT != 0 { sx } else { 0.0 };
-                        let n = down[k];
-                        let sy = half_tan(a[2], a[3], n[2], n[3]);
-                        yrow[k] = if cd & DOWN != 0 { sy } else { 0.0 };
-                    }
+                    let (t, cr, me) = (shift(c, y), code.row(c, y), arcs.row(c, y));
+                    steps_row(t, cr, me, right, down, xrow, yrow);
                 });
         }
     }

@@ -447,27 +447,52 @@ fn smooth<O: Op>(op: &O, z: &mut Split<f32>, b: &Split<f32>, c: usize, first: bo
         .with_min_len(rows_per_task(hw))
         .for_each_init(
             || bufs(hw),
-            |(s, d), (y, zrow)| {
-                let brow = b.row(c, y);
-                op.diag(c, y, d);
-                if first {
-                    for ((z, &b), &d) in zrow.iter_mut().zip(brow).zip(d.iter()) {
-                        *z = if d > 0.0 { b / d } else { 0.0 };
-                    }
-                } else {
-                    op.nsum(c, y, zo, s);
-                    for (((z, &b), &d), &s) in zrow.iter_mut().zip(brow).zip(d.iter()).zip(s.iter())
-                    {
-                        *z = if d > 0.0 { (b + s) / d } else { 0.0 };
-                    }
-                }
-            },
+            |(s, d), (y, zrow)| smooth_row(op, b.row(c, y), zo, c, y, first, s, d, zrow),
         );
 }
 
-/// `out = b − A z` (or `A z` without `b`) for colour `c`, row `y`.
-#[inline(always)]
+/// Row `y` of [`smooth`] (scratch `s`, `d`). Vector clones: every pass of
+/// the multigrid runs its rows through such a function, so that the
+/// operator's inlined loops get the CPU's widest vectors (the same bits:
+/// only the width changes, Rust contracts nothing into fused multiply-adds).
 #[allow(clippy::too_many_arguments)]
+// The first target the CPU has wins (multiversion checks them in order):
+// the widest comes first.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn smooth_row<O: Op>(
+    op: &O,
+    brow: &[f32],
+    zo: &[f32],
+    c: usize,
+    y: usize,
+    first: bool,
+    s: &mut [f32],
+    d: &mut [f32],
+    zrow: &mut [f32],
+) {
+    op.diag(c, y, d);
+    if first {
+        for ((z, &b), &d) in zrow.iter_mut().zip(brow).zip(d.iter()) {
+            *z = if d > 0.0 { b / d } else { 0.0 };
+        }
+    } else {
+        op.nsum(c, y, zo, s);
+        for (((z, &b), &d), &s) in zrow.iter_mut().zip(brow).zip(d.iter()).zip(s.iter()) {
+            *z = if d > 0.0 { (b + s) / d } else { 0.0 };
+        }
+    }
+}
+
+/// `out = b − A z` (or `A z` without `b`) for colour `c`, row `y` (vector
+/// clones, see [`smooth_row`]).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
 fn residual_row<O: Op>(
     op: &O,
     z: &Split<f32>,
@@ -674,7 +699,7 @@ impl NullSpace {
                 .with_min_len(BLOCK_ROWS)
                 .map(|(y, row)| {
                     let mut o = Vec::new();
-                    self.row_sums(c, y, row, &mut o);
+                    run_sums(self, c, y, row, &mut o);
                     o
                 })
                 .collect::<Vec<_>>()
@@ -693,7 +718,7 @@ impl NullSpace {
                 .par_chunks_mut(hw)
                 .enumerate()
                 .with_min_len(BLOCK_ROWS)
-                .for_each(|(y, row)| self.row_subtract(c, y, row, mean));
+                .for_each(|(y, row)| run_subtract(self, c, y, row, mean));
         }
     }
 
@@ -706,6 +731,26 @@ impl NullSpace {
         let m = self.means(&self.sums(v));
         self.subtract(v, &m);
     }
+}
+
+/// [`NullSpace::row_sums`] as a function of its own (vector clones, see
+/// [`smooth_row`]).
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn run_sums(ns: &NullSpace, c: usize, y: usize, v: &[f32], out: &mut Vec<f64>) {
+    ns.row_sums(c, y, v, out);
+}
+
+/// [`NullSpace::row_subtract`] as a function of its own (vector clones, see
+/// [`smooth_row`]).
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn run_subtract(ns: &NullSpace, c: usize, y: usize, v: &mut [f32], mean: &[f32]) {
+    ns.row_subtract(c, y, v, mean);
 }
 
 /// Fine rows per block of the fused passes (even: a block holds whole
@@ -806,7 +851,6 @@ fn pre_pass<O: Op>(op: &O, rhs: Rhs, xr: &mut [f32], coarse: &mut Split<f32>) {
     if hw == 0 || h == 0 {
         return;
     }
-    let zeros = op.zeros();
     let [c0, c1] = &mut coarse.c;
     xr.par_chunks_mut(FUSED_ROWS * hw)
         .zip(
@@ -815,85 +859,108 @@ fn pre_pass<O: Op>(op: &O, rhs: Rhs, xr: &mut [f32], coarse: &mut Split<f32>) {
         )
         .enumerate()
         .for_each_init(Bufs::default, |bf, (bk, (xr, (o0, o1)))| {
-            bf.rows(hw);
-            let Bufs {
-                a: br,
-                b: red,
-                c: black,
-                d,
-                s,
-                t: bb,
-                u: acc,
-            } = bf;
-            let f0 = bk * FUSED_ROWS;
-            let f1 = (f0 + FUSED_ROWS).min(h);
-            // Red rows f0 − 2 ..= f1 + 1 feed black rows f0 − 1 ..= f1, which
-            // feed the red residual of rows f0 .. f1.
-            let (lo, hi) = (f0.saturating_sub(2), (f1 + 2).min(h));
-            br.reset(lo, hi, hw);
-            red.reset(lo, hi, hw);
-            for y in lo..hi {
-                rhs.load(0, y, br.row_mut(y));
-                op.diag(0, y, d);
-                for ((x, &b), &d) in red.row_mut(y).iter_mut().zip(br.row(y)).zip(d.iter()) {
-                    *x = if d > 0.0 { b / d } else { 0.0 };
-                }
-            }
-            let (blo, bhi) = (f0.saturating_sub(1), (f1 + 1).min(h));
-            black.reset(blo, bhi, hw);
-            for y in blo..bhi {
-                rhs.load(1, y, bb);
-                op.diag(1, y, d);
-                let (zu, zd) = red.around(y, h, zeros);
-                op.nsum_rows(1, y, zu, red.row(y), zd, s);
-                relax(black.row_mut(y), bb, s, d);
-            }
-            for yc in f0 / 2..f1.div_ceil(2) {
-                for y in [2 * yc, 2 * yc + 1] {
-                    if y >= h {
-                        continue;
-                    }
-                    op.diag(0, y, d);
-                    let (zu, zd) = black.around(y, h, zeros);
-                    op.nsum_rows(0, y, zu, black.row(y), zd, s);
-                    let it = acc
-                        .iter_mut()
-                        .zip(br.row(y))
-                        .zip(d.iter())
-                        .zip(s.iter())
-                        .zip(red.row(y));
-                    if y == 2 * yc {
-                        for ((((a, &b), &d), &s), &z) in it {
-                            *a = b - (d * z - s);
-                        }
-                    } else {
-                        for ((((a, &b), &d), &s), &z) in it {
-                            *a += b - (d * z - s);
-                        }
-                    }
-                }
-                // Coarse (xc, yc) has colour (xc + yc) & 1 and index xc / 2.
-                let j = yc - f0 / 2;
-                let (r0, r1) = (
-                    &mut o0[j * hwc..(j + 1) * hwc],
-                    &mut o1[j * hwc..(j + 1) * hwc],
-                );
-                let (even, odd) = if yc & 1 == 0 { (r0, r1) } else { (r1, r0) };
-                for (i, v) in even.iter_mut().enumerate() {
-                    if 2 * i < wc {
-                        *v = acc[2 * i];
-                    }
-                }
-                for (i, v) in odd.iter_mut().enumerate() {
-                    if 2 * i + 1 < wc {
-                        *v = acc[2 * i + 1];
-                    }
-                }
-            }
-            for y in f0..f1 {
-                xr[(y - f0) * hw..(y - f0 + 1) * hw].copy_from_slice(red.row(y));
-            }
+            pre_block(op, rhs, bf, bk, xr, o0, o1, hwc, wc);
         });
+}
+
+/// Block `bk` of [`pre_pass`]: its red values into `xr`, its coarse rows
+/// into `o0`, `o1` (vector clones, see [`smooth_row`]).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn pre_block<O: Op>(
+    op: &O,
+    rhs: Rhs,
+    bf: &mut Bufs,
+    bk: usize,
+    xr: &mut [f32],
+    o0: &mut [f32],
+    o1: &mut [f32],
+    hwc: usize,
+    wc: usize,
+) {
+    let (_, h, hw) = op.dims();
+    let zeros = op.zeros();
+    bf.rows(hw);
+    let Bufs {
+        a: br,
+        b: red,
+        c: black,
+        d,
+        s,
+        t: bb,
+        u: acc,
+    } = bf;
+    let f0 = bk * FUSED_ROWS;
+    let f1 = (f0 + FUSED_ROWS).min(h);
+    // Red rows f0 − 2 ..= f1 + 1 feed black rows f0 − 1 ..= f1, which
+    // feed the red residual of rows f0 .. f1.
+    let (lo, hi) = (f0.saturating_sub(2), (f1 + 2).min(h));
+    br.reset(lo, hi, hw);
+    red.reset(lo, hi, hw);
+    for y in lo..hi {
+        rhs.load(0, y, br.row_mut(y));
+        op.diag(0, y, d);
+        for ((x, &b), &d) in red.row_mut(y).iter_mut().zip(br.row(y)).zip(d.iter()) {
+            *x = if d > 0.0 { b / d } else { 0.0 };
+        }
+    }
+    let (blo, bhi) = (f0.saturating_sub(1), (f1 + 1).min(h));
+    black.reset(blo, bhi, hw);
+    for y in blo..bhi {
+        rhs.load(1, y, bb);
+        op.diag(1, y, d);
+        let (zu, zd) = red.around(y, h, zeros);
+        op.nsum_rows(1, y, zu, red.row(y), zd, s);
+        relax(black.row_mut(y), bb, s, d);
+    }
+    for yc in f0 / 2..f1.div_ceil(2) {
+        for y in [2 * yc, 2 * yc + 1] {
+            if y >= h {
+                continue;
+            }
+            op.diag(0, y, d);
+            let (zu, zd) = black.around(y, h, zeros);
+            op.nsum_rows(0, y, zu, black.row(y), zd, s);
+            let it = acc
+                .iter_mut()
+                .zip(br.row(y))
+                .zip(d.iter())
+                .zip(s.iter())
+                .zip(red.row(y));
+            if y == 2 * yc {
+                for ((((a, &b), &d), &s), &z) in it {
+                    *a = b - (d * z - s);
+                }
+            } else {
+                for ((((a, &b), &d), &s), &z) in it {
+                    *a += b - (d * z - s);
+                }
+            }
+        }
+        // Coarse (xc, yc) has colour (xc + yc) & 1 and index xc / 2.
+        let j = yc - f0 / 2;
+        let (r0, r1) = (
+            &mut o0[j * hwc..(j + 1) * hwc],
+            &mut o1[j * hwc..(j + 1) * hwc],
+        );
+        let (even, odd) = if yc & 1 == 0 { (r0, r1) } else { (r1, r0) };
+        for (i, v) in even.iter_mut().enumerate() {
+            if 2 * i < wc {
+                *v = acc[2 * i];
+            }
+        }
+        for (i, v) in odd.iter_mut().enumerate() {
+            if 2 * i + 1 < wc {
+                *v = acc[2 * i + 1];
+            }
+        }
+    }
+    for y in f0..f1 {
+        xr[(y - f0) * hw..(y - f0 + 1) * hw].copy_from_slice(red.row(y));
+    }
 }
 
 /// What the fine level's post-smoothing reports for conjugate gradients:
@@ -924,83 +991,13 @@ fn post_pass<O: Op>(
             r: [vec![], vec![]],
         });
     }
-    let zeros = op.zeros();
     let [s0, s1] = &mut out.c;
-    type RowStat = (f64, [Vec<f64>; 2], [Vec<f64>; 2]);
     let blocks: Vec<Vec<RowStat>> = s0
         .par_chunks_mut(FUSED_ROWS * hw)
         .zip(s1.par_chunks_mut(FUSED_ROWS * hw))
         .enumerate()
         .map_init(Bufs::default, |bf, (bk, (s0, s1))| {
-            bf.rows(hw);
-            let Bufs {
-                a: cred,
-                b: black,
-                d,
-                s,
-                t: bb,
-                u: e,
-                ..
-            } = bf;
-            let f0 = bk * FUSED_ROWS;
-            let f1 = (f0 + FUSED_ROWS).min(h);
-            let (lo, hi) = (f0.saturating_sub(2), (f1 + 2).min(h));
-            cred.reset(lo, hi, hw);
-            for y in lo..hi {
-                op.diag(0, y, d);
-                let yc = y / 2;
-                // Red entry k of row y is fine x = 2k + t, coarse xc = k.
-                let (ce, co) = (coarse.row(yc & 1, yc), coarse.row(1 - (yc & 1), yc));
-                for (k, v) in e.iter_mut().enumerate() {
-                    *v = if k & 1 == 0 { ce[k >> 1] } else { co[k >> 1] };
-                }
-                let x = &xr[y * hw..(y + 1) * hw];
-                for (((v, &x), &d), &e) in cred
-                    .row_mut(y)
-                    .iter_mut()
-                    .zip(x)
-                    .zip(d.iter())
-                    .zip(e.iter())
-                {
-                    *v = if d > 0.0 { x + e } else { x };
-                }
-            }
-            let (blo, bhi) = (f0.saturating_sub(1), (f1 + 1).min(h));
-            black.reset(blo, bhi, hw);
-            for y in blo..bhi {
-                rhs.load(1, y, bb);
-                op.diag(1, y, d);
-                let (zu, zd) = cred.around(y, h, zeros);
-                op.nsum_rows(1, y, zu, cred.row(y), zd, s);
-                relax(black.row_mut(y), bb, s, d);
-            }
-            let mut st = Vec::new();
-            for y in f0..f1 {
-                let j = y - f0;
-                rhs.load(0, y, bb);
-                op.diag(0, y, d);
-                let (zu, zd) = black.around(y, h, zeros);
-                op.nsum_rows(0, y, zu, black.row(y), zd, s);
-                let (ro, bo) = (&mut s0[j * hw..(j + 1) * hw], &mut s1[j * hw..(j + 1) * hw]);
-                relax(ro, bb, s, d);
-                bo.copy_from_slice(black.row(y));
-                if let Some(ns) = stats {
-                    let mut dot = row_dot(bb, ro);
-                    let (mut ss, mut rs) = ([vec![], vec![]], [vec![], vec![]]);
-                    if let Some(ns) = ns {
-                        ns.row_sums(0, y, ro, &mut ss[0]);
-                        ns.row_sums(0, y, bb, &mut rs[0]);
-                    }
-                    rhs.load(1, y, bb);
-                    dot += row_dot(bb, bo);
-                    if let Some(ns) = ns {
-                        ns.row_sums(1, y, bo, &mut ss[1]);
-                        ns.row_sums(1, y, bb, &mut rs[1]);
-                    }
-                    st.push((dot, ss, rs));
-                }
-            }
-            st
+            post_block(op, rhs, xr, coarse, stats, bf, bk, s0, s1)
         })
         .collect();
     stats.map(|_| {
@@ -1018,6 +1015,102 @@ fn post_pass<O: Op>(
         }
         out
     })
+}
+
+/// One fine row's numbers for [`Stats`]: `r · s` and the run sums of `s`
+/// and of `r` per colour.
+type RowStat = (f64, [Vec<f64>; 2], [Vec<f64>; 2]);
+
+/// Block `bk` of [`post_pass`]: its rows of `out` (colour planes `s0`,
+/// `s1`) and, with `stats`, their [`RowStat`]s (vector clones, see
+/// [`smooth_row`]).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn post_block<O: Op>(
+    op: &O,
+    rhs: Rhs,
+    xr: &[f32],
+    coarse: &Split<f32>,
+    stats: Option<Option<&NullSpace>>,
+    bf: &mut Bufs,
+    bk: usize,
+    s0: &mut [f32],
+    s1: &mut [f32],
+) -> Vec<RowStat> {
+    let (_, h, hw) = op.dims();
+    let zeros = op.zeros();
+    bf.rows(hw);
+    let Bufs {
+        a: cred,
+        b: black,
+        d,
+        s,
+        t: bb,
+        u: e,
+        ..
+    } = bf;
+    let f0 = bk * FUSED_ROWS;
+    let f1 = (f0 + FUSED_ROWS).min(h);
+    let (lo, hi) = (f0.saturating_sub(2), (f1 + 2).min(h));
+    cred.reset(lo, hi, hw);
+    for y in lo..hi {
+        op.diag(0, y, d);
+        let yc = y / 2;
+        // Red entry k of row y is fine x = 2k + t, coarse xc = k.
+        let (ce, co) = (coarse.row(yc & 1, yc), coarse.row(1 - (yc & 1), yc));
+        for (k, v) in e.iter_mut().enumerate() {
+            *v = if k & 1 == 0 { ce[k >> 1] } else { co[k >> 1] };
+        }
+        let x = &xr[y * hw..(y + 1) * hw];
+        for (((v, &x), &d), &e) in cred
+            .row_mut(y)
+            .iter_mut()
+            .zip(x)
+            .zip(d.iter())
+            .zip(e.iter())
+        {
+            *v = if d > 0.0 { x + e } else { x };
+        }
+    }
+    let (blo, bhi) = (f0.saturating_sub(1), (f1 + 1).min(h));
+    black.reset(blo, bhi, hw);
+    for y in blo..bhi {
+        rhs.load(1, y, bb);
+        op.diag(1, y, d);
+        let (zu, zd) = cred.around(y, h, zeros);
+        op.nsum_rows(1, y, zu, cred.row(y), zd, s);
+        relax(black.row_mut(y), bb, s, d);
+    }
+    let mut st = Vec::new();
+    for y in f0..f1 {
+        let j = y - f0;
+        rhs.load(0, y, bb);
+        op.diag(0, y, d);
+        let (zu, zd) = black.around(y, h, zeros);
+        op.nsum_rows(0, y, zu, black.row(y), zd, s);
+        let (ro, bo) = (&mut s0[j * hw..(j + 1) * hw], &mut s1[j * hw..(j + 1) * hw]);
+        relax(ro, bb, s, d);
+        bo.copy_from_slice(black.row(y));
+        if let Some(ns) = stats {
+            let mut dot = row_dot(bb, ro);
+            let (mut ss, mut rs) = ([vec![], vec![]], [vec![], vec![]]);
+            if let Some(ns) = ns {
+                ns.row_sums(0, y, ro, &mut ss[0]);
+                ns.row_sums(0, y, bb, &mut rs[0]);
+            }
+            rhs.load(1, y, bb);
+            dot += row_dot(bb, bo);
+            if let Some(ns) = ns {
+                ns.row_sums(1, y, bo, &mut ss[1]);
+                ns.row_sums(1, y, bb, &mut rs[1]);
+            }
+            st.push((dot, ss, rs));
+        }
+    }
+    st
 }
 
 /// The numbers of [`Stats`] by a plain pass (for a fine level that is also
@@ -1062,7 +1155,6 @@ fn update_p_apply<O: Op>(
     if hw == 0 || h == 0 {
         return 0.0;
     }
-    let zeros = op.zeros();
     let [p0, p1] = &mut p_new.c;
     let [a0, a1] = &mut ap.c;
     let n = FUSED_ROWS * hw;
@@ -1071,56 +1163,80 @@ fn update_p_apply<O: Op>(
         .zip(p1.par_chunks_mut(n))
         .zip(a0.par_chunks_mut(n).zip(a1.par_chunks_mut(n)))
         .enumerate()
-        .map_init(Bufs::default, |bf, (bk, ((p0, p1), (a0, a1)))| {
-            bf.rows(hw);
-            let Bufs {
-                a: q0,
-                b: q1,
-                d,
-                s: ns_,
-                ..
-            } = bf;
-            let f0 = bk * FUSED_ROWS;
-            let f1 = (f0 + FUSED_ROWS).min(h);
-            let (lo, hi) = (f0.saturating_sub(1), (f1 + 1).min(h));
-            q0.reset(lo, hi, hw);
-            q1.reset(lo, hi, hw);
-            for y in lo..hi {
-                for (c, q) in [(0, &mut *q0), (1, &mut *q1)] {
-                    let row = q.row_mut(y);
-                    for ((v, &u), &p) in row.iter_mut().zip(s.row(c, y)).zip(p_old.row(c, y)) {
-                        *v = u + beta * p;
-                    }
-                    if let Some((ns, m)) = mean_s {
-                        ns.row_subtract(c, y, row, m);
-                    }
-                }
-            }
-            let mut dot = 0.0;
-            for y in f0..f1 {
-                let j = y - f0;
-                for c in 0..2 {
-                    let (me, other) = if c == 0 { (&*q0, &*q1) } else { (&*q1, &*q0) };
-                    op.diag(c, y, d);
-                    let (zu, zd) = other.around(y, h, zeros);
-                    op.nsum_rows(c, y, zu, other.row(y), zd, ns_);
-                    let (pn, an) = if c == 0 {
-                        (&mut p0[j * hw..(j + 1) * hw], &mut a0[j * hw..(j + 1) * hw])
-                    } else {
-                        (&mut p1[j * hw..(j + 1) * hw], &mut a1[j * hw..(j + 1) * hw])
-                    };
-                    let pr = me.row(y);
-                    for (((a, &d), &s), &z) in an.iter_mut().zip(d.iter()).zip(ns_.iter()).zip(pr) {
-                        *a = d * z - s;
-                    }
-                    pn.copy_from_slice(pr);
-                    dot += row_dot(pr, an);
-                }
-            }
-            dot
+        .map_init(Bufs::default, |bf, (bk, (p, a))| {
+            p_apply_block(op, s, mean_s, beta, p_old, bf, bk, p, a)
         })
         .collect();
     parts.iter().sum()
+}
+
+/// Block `bk` of [`update_p_apply`]: its rows of `p_new` and `ap` (colour
+/// planes `p0`, `p1` and `a0`, `a1`); returns their part of `p_new · ap`
+/// (vector clones, see [`smooth_row`]).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn p_apply_block<O: Op>(
+    op: &O,
+    s: &Split<f32>,
+    mean_s: Option<(&NullSpace, &[f32])>,
+    beta: f32,
+    p_old: &Split<f32>,
+    bf: &mut Bufs,
+    bk: usize,
+    (p0, p1): (&mut [f32], &mut [f32]),
+    (a0, a1): (&mut [f32], &mut [f32]),
+) -> f64 {
+    let (_, h, hw) = op.dims();
+    let zeros = op.zeros();
+    bf.rows(hw);
+    let Bufs {
+        a: q0,
+        b: q1,
+        d,
+        s: ns_,
+        ..
+    } = bf;
+    let f0 = bk * FUSED_ROWS;
+    let f1 = (f0 + FUSED_ROWS).min(h);
+    let (lo, hi) = (f0.saturating_sub(1), (f1 + 1).min(h));
+    q0.reset(lo, hi, hw);
+    q1.reset(lo, hi, hw);
+    for y in lo..hi {
+        for (c, q) in [(0, &mut *q0), (1, &mut *q1)] {
+            let row = q.row_mut(y);
+            for ((v, &u), &p) in row.iter_mut().zip(s.row(c, y)).zip(p_old.row(c, y)) {
+                *v = u + beta * p;
+            }
+            if let Some((ns, m)) = mean_s {
+                ns.row_subtract(c, y, row, m);
+            }
+        }
+    }
+    let mut dot = 0.0;
+    for y in f0..f1 {
+        let j = y - f0;
+        for c in 0..2 {
+            let (me, other) = if c == 0 { (&*q0, &*q1) } else { (&*q1, &*q0) };
+            op.diag(c, y, d);
+            let (zu, zd) = other.around(y, h, zeros);
+            op.nsum_rows(c, y, zu, other.row(y), zd, ns_);
+            let (pn, an) = if c == 0 {
+                (&mut p0[j * hw..(j + 1) * hw], &mut a0[j * hw..(j + 1) * hw])
+            } else {
+                (&mut p1[j * hw..(j + 1) * hw], &mut a1[j * hw..(j + 1) * hw])
+            };
+            let pr = me.row(y);
+            for (((a, &d), &s), &z) in an.iter_mut().zip(d.iter()).zip(ns_.iter()).zip(pr) {
+                *a = d * z - s;
+            }
+            pn.copy_from_slice(pr);
+            dot += row_dot(pr, an);
+        }
+    }
+    dot
 }
 
 /// Per-level scratch vectors of the coarse levels.
@@ -1167,11 +1283,20 @@ fn dot(a: &Split<f32>, b: &Split<f32>) -> f64 {
             .par_chunks(hw)
             .zip(b.c[c].par_chunks(hw))
             .with_min_len(rows_per_task(hw))
-            .map(|(x, y)| row_dot(x, y))
+            .map(|(x, y)| dot_row(x, y))
             .collect();
         total += parts.iter().sum::<f64>();
     }
     total
+}
+
+/// [`row_dot`] as its own function (vector clones, see [`smooth_row`]).
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn dot_row(a: &[f32], b: &[f32]) -> f64 {
+    row_dot(a, b)
 }
 
 /// `z += α p`, `r = (r − mean_r) − α ap` (the pending projection of `r`
@@ -1197,20 +1322,7 @@ fn update_zr(
             .enumerate()
             .with_min_len(rows_per_task(hw))
             .map(|(y, (zr, rrow))| {
-                if let Some(ns) = ns {
-                    ns.row_subtract(c, y, rrow, mean_r);
-                }
-                let (pr, apr) = (p.row(c, y), ap.row(c, y));
-                for (((z, r), &p), &a) in zr.iter_mut().zip(rrow.iter_mut()).zip(pr).zip(apr) {
-                    *z += alpha * p;
-                    *r -= alpha * a;
-                }
-                let acc = row_dot(rrow, rrow);
-                let mut o = Vec::new();
-                if let Some(ns) = ns {
-                    ns.row_sums(c, y, rrow, &mut o);
-                }
-                (acc, o)
+                zr_row(alpha, p.row(c, y), ap.row(c, y), zr, rrow, ns, mean_r, c, y)
             })
             .collect();
         let mut rows = Vec::with_capacity(res.len());
@@ -1221,6 +1333,39 @@ fn update_zr(
         parts[c] = rows;
     }
     (rr, parts)
+}
+
+/// Row `y` of colour `c` of [`update_zr`]: returns its `r · r` and run
+/// sums (vector clones, see [`smooth_row`]).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn zr_row(
+    alpha: f32,
+    pr: &[f32],
+    apr: &[f32],
+    zr: &mut [f32],
+    rrow: &mut [f32],
+    ns: Option<&NullSpace>,
+    mean_r: &[f32],
+    c: usize,
+    y: usize,
+) -> (f64, Vec<f64>) {
+    if let Some(ns) = ns {
+        ns.row_subtract(c, y, rrow, mean_r);
+    }
+    for (((z, r), &p), &a) in zr.iter_mut().zip(rrow.iter_mut()).zip(pr).zip(apr) {
+        *z += alpha * p;
+        *r -= alpha * a;
+    }
+    let acc = row_dot(rrow, rrow);
+    let mut o = Vec::new();
+    if let Some(ns) = ns {
+        ns.row_sums(c, y, rrow, &mut o);
+    }
+    (acc, o)
 }
 
 /// `x ≈ A⁻¹ b` by one V-cycle from 0 on `op` (red values after the
