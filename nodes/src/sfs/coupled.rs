@@ -940,6 +940,10 @@ fn extrapolate_row(
         .zip(pq.chunks_mut(LANES))
         .zip(flags.chunks(LANES))
     {
+        // Chunks outside the segment (the crop's margin) have nothing to move.
+        if flags.iter().all(|f| f & FREE == 0) {
+            continue;
+        }
         let m = n.len();
         // In planes, over all the lanes (the tail's are inert), so that the
         // loop is vectorised.

@@ -1567,9 +1567,9 @@ impl Multigrid {
         // r = b − A z in one pass, into a buffer of the pool (`b` is not
         // copied; the same arithmetic as the in-place residual of
         // `solve_projected_owned`).
-        let mut r = self.buffer();
+        let mut r = self.scratch();
         self.apply_into(z, &mut r, Some(b));
-        let ap = self.buffer();
+        let ap = self.scratch();
         self.cg(bnorm, r, ap, z, tol, max_iterations, check, ns)
     }
 
@@ -1580,6 +1580,19 @@ impl Multigrid {
                 v.c.iter_mut().for_each(|c| c.fill(0.0));
                 v
             }
+            None => {
+                let (w, h) = self.fine.size();
+                Split::filled(w, h, 0.0)
+            }
+        }
+    }
+
+    /// A fine-level buffer for a result that overwrites every entry before
+    /// anything reads it: from the pool as it is (finite values of an earlier
+    /// solve), or zeros.
+    fn scratch(&mut self) -> Split<f32> {
+        match self.pool.pop() {
+            Some(v) => v,
             None => {
                 let (w, h) = self.fine.size();
                 Split::filled(w, h, 0.0)
@@ -1628,7 +1641,7 @@ impl Multigrid {
             return Ok(SolveReport::default());
         }
         // r = b − A z in place (the same arithmetic as `apply_into` with `b`).
-        let mut ap = self.buffer();
+        let mut ap = self.scratch();
         self.apply_into(z, &mut ap, None);
         for c in 0..2 {
             b.c[c]
@@ -1667,7 +1680,7 @@ impl Multigrid {
         let nc = ns.map_or(0, |n| n.count);
         // The projection of r still to apply, and the mean of s.
         let mut mean_r = vec![0f32; nc];
-        let mut s = self.buffer();
+        let mut s = self.scratch();
         // r·(s − m_s) = r·s − Σ_c m_c Σ_{i∈c} r_i, and the mean m_s.
         let finish = |st: Stats| -> (Vec<f32>, f64) {
             match ns {
@@ -1687,7 +1700,7 @@ impl Multigrid {
             .expect("stats requested");
         let (mut mean_s, mut rs) = finish(st);
         let mut p_old = self.buffer();
-        let mut p = self.buffer();
+        let mut p = self.scratch();
         let mut beta = 0f32;
         let mut it = 0;
         while it < max_iterations {
