@@ -485,8 +485,18 @@ fn bench_preview(c: &mut Criterion) {
                 ..Settings::default()
             };
             let t0 = std::time::Instant::now();
-            let (_, _, rep) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
-            eprintln!("preview λ {lambda}: {:.3} s", t0.elapsed().as_secs_f64());
+            let (z, n, rep) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            // A hash of the output's bits, to tell a same-bits change.
+            let bits = z
+                .data()
+                .iter()
+                .map(|v| v.to_bits())
+                .chain(n.data().iter().flat_map(|v| v.map(f32::to_bits)))
+                .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                });
+            eprintln!("preview λ {lambda}: {dt:.3} s, output bits {bits:016x}");
             for (l, r) in &rep.segments {
                 let lv: Vec<_> = r
                     .levels
