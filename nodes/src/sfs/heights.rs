@@ -125,16 +125,44 @@ fn steps_row(
     xrow: &mut [f32],
     yrow: &mut [f32],
 ) {
+    const L: usize = 8;
     let hw = me.len();
-    for k in 0..hw {
-        let (a, cd) = (me[k], cr[k]);
-        // Clamped: the last entry of a row with t = 1 has no right
-        // neighbour, nor a right edge.
-        let n = right[(k + t).min(hw - 1)];
-        let sx = -half_tan(a[0], a[1], n[0], n[1]);
+    // One entry's steps (the right neighbour's index clamped: the last
+    // entry of a row with t = 1 has no right neighbour, nor a right edge).
+    let one = |k: usize| {
+        let (a, n, d) = (me[k], right[(k + t).min(hw - 1)], down[k]);
+        (
+            -half_tan(a[0], a[1], n[0], n[1]),
+            half_tan(a[2], a[3], d[2], d[3]),
+        )
+    };
+    // Whole chunks whose right neighbours all exist: the records are
+    // copied into per-field lanes, then the steps run as vector
+    // instructions (the same operations, so the same bits).
+    let full = hw.saturating_sub(t) / L * L;
+    for k0 in (0..full).step_by(L) {
+        let mut f = [[0f32; L]; 8];
+        for l in 0..L {
+            let (a, n, d) = (me[k0 + l], right[k0 + l + t], down[k0 + l]);
+            [f[0][l], f[1][l], f[2][l], f[3][l]] = a;
+            [f[4][l], f[5][l]] = [n[0], n[1]];
+            [f[6][l], f[7][l]] = [d[2], d[3]];
+        }
+        let cd: [u8; L] = cr[k0..k0 + L].try_into().expect("a chunk");
+        let (mut xs, mut ys) = ([0f32; L], [0f32; L]);
+        for l in 0..L {
+            let sx = -half_tan(f[0][l], f[1][l], f[4][l], f[5][l]);
+            let sy = half_tan(f[2][l], f[3][l], f[6][l], f[7][l]);
+            xs[l] = if cd[l] & RIGHT != 0 { sx } else { 0.0 };
+            ys[l] = if cd[l] & DOWN != 0 { sy } else { 0.0 };
+        }
+        xrow[k0..k0 + L].copy_from_slice(&xs);
+        yrow[k0..k0 + L].copy_from_slice(&ys);
+    }
+    for k in full..hw {
+        let (sx, sy) = one(k);
+        let cd = cr[k];
         xrow[k] = if cd & RIGHT != 0 { sx } else { 0.0 };
-        let n = down[k];
-        let sy = half_tan(a[2], a[3], n[2], n[3]);
         yrow[k] = if cd & DOWN != 0 { sy } else { 0.0 };
     }
 }
