@@ -628,8 +628,29 @@ fn fill_lanes<'a>(
     nrow: &[[f32; 3]],
 ) {
     let hw = r.fl.len();
+    // Every row cut to `hw` entries, `k < hw` and `t ≤ 1`, so that the
+    // compiler can drop the bounds checks of the loop's ~30 loads.
+    let r = &RowInputs {
+        t: r.t.min(1),
+        w: r.w,
+        fl: r.fl,
+        yv: &r.yv[..hw],
+        dg: &r.dg[..hw],
+        zs: &r.zs[..hw],
+        zo: &r.zo[..hw],
+        nor: &r.nor[..hw],
+        aor: &r.aor[..hw],
+        er_s: &r.er_s[..hw],
+        er_o: &r.er_o[..hw],
+        ed_s: &r.ed_s[..hw],
+        up: r
+            .up
+            .map(|((z, n, a), e)| ((&z[..hw], &n[..hw], &a[..hw]), &e[..hw])),
+        down: r.down.map(|(z, n, a)| (&z[..hw], &n[..hw], &a[..hw])),
+    };
+    let (arow, nrow) = (&arow[..hw], &nrow[..hw]);
     x.free = [false; LANES];
-    for (l, k) in ks.enumerate() {
+    for (l, k) in (ks.start..ks.end.min(hw)).enumerate().take(LANES) {
         if r.fl[k] & FREE == 0 {
             continue;
         }
