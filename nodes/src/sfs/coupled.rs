@@ -730,49 +730,29 @@ pub fn energy_terms(
     (qx, qy): (&Split<f32>, &Split<f32>),
     light: [f32; 3],
 ) -> [f64; 3] {
-    let (w, h, hw) = (field.y.w, field.y.h, field.y.hw);
+    let (w, h) = (field.y.w, field.y.h);
     // Row by row in the split layout: pixel `k` of colour `c` is `x = 2k + t`,
     // its right neighbour entry `k + t` of the other colour's row, its lower
     // one entry `k` of the other colour's next row.
     let rows: Vec<[f64; 2]> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let (mut ed, mut es) = (0f64, 0f64);
+            let mut acc = [0f64; 2];
             for c in 0..2 {
-                let (o, t) = (1 - c, shift(c, y));
-                let (fl, yv, nr) = (field.flags.row(c, y), field.y.row(c, y), st.n.row(c, y));
-                let (fr, nright) = (field.flags.row(o, y), st.n.row(o, y));
-                let below = (y + 1 < h).then(|| (field.flags.row(o, y + 1), st.n.row(o, y + 1)));
-                let mut pair = |n: [f32; 3], ind: bool, m: [f32; 3], fm: u8| {
-                    if ind || fm & IN_D != 0 {
-                        let d = [n[0] - m[0], n[1] - m[1], n[2] - m[2]];
-                        es += f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                    }
+                let o = 1 - c;
+                let row = EnergyRow {
+                    t: shift(c, y),
+                    w,
+                    fl: field.flags.row(c, y),
+                    yv: field.y.row(c, y),
+                    n: st.n.row(c, y),
+                    fr: field.flags.row(o, y),
+                    nr: st.n.row(o, y),
+                    below: (y + 1 < h).then(|| (field.flags.row(o, y + 1), st.n.row(o, y + 1))),
                 };
-                for k in 0..hw {
-                    let x = 2 * k + t;
-                    if x >= w {
-                        break;
-                    }
-                    let (f, n) = (fl[k], nr[k]);
-                    let ind = f & IN_D != 0;
-                    if ind {
-                        let nl = n[0] * light[0] + n[1] * light[1] + n[2] * light[2];
-                        let r = if f & SHADOWED != 0 && nl <= 0.0 {
-                            0.0
-                        } else {
-                            nl - yv[k]
-                        };
-                        ed += f64::from(r * r);
-                    }
-                    if x + 1 < w {
-                        pair(n, ind, nright[k + t], fr[k + t]);
-                    }
-                    if let Some((fb, nb)) = below {
-                        pair(n, ind, nb[k], fb[k]);
-                    }
-                }
+                acc = energy_row(&row, light, acc);
             }
+            let [ed, es] = acc;
             [ed, es]
         })
         .collect();
@@ -780,6 +760,66 @@ pub fn energy_terms(
         .iter()
         .fold((0.0, 0.0), |a, r| (a.0 + r[0], a.1 + r[1]));
     [ed, es, sys.energy_steps(&st.z, qx, qy)]
+}
+
+/// The rows [`energy_row`] reads: its colour's flags, brightness and
+/// normals, the other colour's flags and normals in the same row and, if it
+/// exists, in the next row.
+struct EnergyRow<'a> {
+    t: usize,
+    w: usize,
+    fl: &'a [u8],
+    yv: &'a [f32],
+    n: &'a [[f32; 3]],
+    fr: &'a [u8],
+    nr: &'a [[f32; 3]],
+    #[allow(clippy::type_complexity)]
+    below: Option<(&'a [u8], &'a [[f32; 3]])>,
+}
+
+/// Adds one colour's row to the data and smoothness sums `[ed, es]`, one
+/// entry after the other. Vector clones, as the multigrid's rows (the sums
+/// stay scalar chains; the rows are cut to one length so that their loads
+/// lose their bounds checks).
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn energy_row(r: &EnergyRow, light: [f32; 3], [mut ed, mut es]: [f64; 2]) -> [f64; 2] {
+    let hw = r.fl.len();
+    let (t, w) = (r.t.min(1), r.w);
+    let (yv, n, fr, nr) = (&r.yv[..hw], &r.n[..hw], &r.fr[..hw], &r.nr[..hw]);
+    let below = r.below.map(|(f, n)| (&f[..hw], &n[..hw]));
+    let mut pair = |n: [f32; 3], ind: bool, m: [f32; 3], fm: u8| {
+        if ind || fm & IN_D != 0 {
+            let d = [n[0] - m[0], n[1] - m[1], n[2] - m[2]];
+            es += f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        }
+    };
+    for (k, &f) in r.fl.iter().enumerate() {
+        let x = 2 * k + t;
+        if x >= w {
+            break;
+        }
+        let nk = n[k];
+        let ind = f & IN_D != 0;
+        if ind {
+            let nl = nk[0] * light[0] + nk[1] * light[1] + nk[2] * light[2];
+            let res = if f & SHADOWED != 0 && nl <= 0.0 {
+                0.0
+            } else {
+                nl - yv[k]
+            };
+            ed += f64::from(res * res);
+        }
+        if x + 1 < w && k + t < hw {
+            pair(nk, ind, nr[k + t], fr[k + t]);
+        }
+        if let Some((fb, nb)) = below {
+            pair(nk, ind, nb[k], fb[k]);
+        }
+    }
+    [ed, es]
 }
 
 /// How a level's solve went.

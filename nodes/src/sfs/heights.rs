@@ -167,6 +167,33 @@ fn steps_row(
     }
 }
 
+/// One row's part of [`HeightSystem::energy_steps`] (shift `t`, edge bits
+/// `cr`; the row's heights, the other colour's in the same row and the
+/// next, the steps right and down), summed one entry after the other.
+/// Vector clones, as the multigrid's rows (the rows cut to one length, so
+/// that their loads lose their bounds checks).
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn energy_steps_row(t: usize, cr: &[u8], [zs, zo, zd, xs, ys]: [&[f32]; 5]) -> f64 {
+    let hw = cr.len();
+    let (zs, zo, zd, xs, ys) = (&zs[..hw], &zo[..hw], &zd[..hw], &xs[..hw], &ys[..hw]);
+    let t = t.min(1);
+    let mut e = 0f64;
+    for (k, &cd) in cr.iter().enumerate() {
+        if cd & RIGHT != 0 && k + t < hw {
+            let r = zo[k + t] - zs[k] - xs[k];
+            e += f64::from(r * r);
+        }
+        if cd & DOWN != 0 {
+            let r = zd[k] - zs[k] - ys[k];
+            e += f64::from(r * r);
+        }
+    }
+    e
+}
+
 /// The Eq. 16 system of one domain, built once and solved for many
 /// right-hand sides.
 #[derive(Clone, Debug)]
@@ -565,19 +592,7 @@ impl HeightSystem {
                     let (zs, zo, cr) = (z.row(c, y), z.row(o, y), code.row(c, y));
                     let zd = if y + 1 < h { z.row(o, y + 1) } else { zo };
                     let (xs, ys) = (qx.row(c, y), qy.row(c, y));
-                    let mut e = 0f64;
-                    for k in 0..hw {
-                        let cd = cr[k];
-                        if cd & RIGHT != 0 {
-                            let r = zo[k + t] - zs[k] - xs[k];
-                            e += f64::from(r * r);
-                        }
-                        if cd & DOWN != 0 {
-                            let r = zd[k] - zs[k] - ys[k];
-                            e += f64::from(r * r);
-                        }
-                    }
-                    e
+                    energy_steps_row(t, cr, [zs, zo, zd, xs, ys])
                 })
                 .collect();
             total += rows.iter().sum::<f64>();
