@@ -427,9 +427,22 @@ impl Op for Level {
     }
 }
 
-/// Two row buffers per task.
-fn bufs(hw: usize) -> (Vec<f32>, Vec<f32>) {
-    (vec![0f32; hw], vec![0f32; hw])
+std::thread_local! {
+    /// Each thread's scratch for the passes' rows, kept from pass to pass:
+    /// a fresh one per task (as `for_each_init` gives) was a zeroed
+    /// allocation for every block of every pass. Every entry a pass reads
+    /// it writes first, so what an earlier pass left does not matter.
+    static SCRATCH: std::cell::RefCell<Bufs> = std::cell::RefCell::new(Bufs::default());
+}
+
+/// Runs `f` with this thread's scratch, its row buffers `hw` long. The
+/// passes call no parallel code inside `f`, so the scratch is never
+/// borrowed twice.
+fn with_scratch<R>(hw: usize, f: impl FnOnce(&mut Bufs) -> R) -> R {
+    SCRATCH.with_borrow_mut(|bf| {
+        bf.rows(hw);
+        f(bf)
+    })
 }
 
 /// One Gauss–Seidel half-sweep over colour `c`: `z = (b + Σ w z_j) / Σ w`
@@ -445,10 +458,11 @@ fn smooth<O: Op>(op: &O, z: &mut Split<f32>, b: &Split<f32>, c: usize, first: bo
     zm.par_chunks_mut(hw)
         .enumerate()
         .with_min_len(rows_per_task(hw))
-        .for_each_init(
-            || bufs(hw),
-            |(s, d), (y, zrow)| smooth_row(op, b.row(c, y), zo, c, y, first, s, d, zrow),
-        );
+        .for_each(|(y, zrow)| {
+            with_scratch(hw, |bf| {
+                smooth_row(op, b.row(c, y), zo, c, y, first, &mut bf.s, &mut bf.d, zrow);
+            });
+        });
 }
 
 /// Row `y` of [`smooth`] (scratch `s`, `d`). Vector clones: every pass of
@@ -538,10 +552,11 @@ fn apply_into<O: Op>(op: &O, z: &Split<f32>, out: &mut Split<f32>, b: Option<&Sp
             .par_chunks_mut(hw)
             .enumerate()
             .with_min_len(rows_per_task(hw))
-            .for_each_init(
-                || bufs(hw),
-                |(s, d), (y, orow)| residual_row(op, z, b, c, y, s, d, orow),
-            );
+            .for_each(|(y, orow)| {
+                with_scratch(hw, |bf| {
+                    residual_row(op, z, b, c, y, &mut bf.s, &mut bf.d, orow);
+                });
+            });
     }
 }
 
@@ -858,8 +873,8 @@ fn pre_pass<O: Op>(op: &O, rhs: Rhs, xr: &mut [f32], coarse: &mut Split<f32>) {
                 .zip(c1.par_chunks_mut(FUSED_ROWS / 2 * hwc)),
         )
         .enumerate()
-        .for_each_init(Bufs::default, |bf, (bk, (xr, (o0, o1)))| {
-            pre_block(op, rhs, bf, bk, xr, o0, o1, hwc, wc);
+        .for_each(|(bk, (xr, (o0, o1)))| {
+            with_scratch(hw, |bf| pre_block(op, rhs, bf, bk, xr, o0, o1, hwc, wc));
         });
 }
 
@@ -883,7 +898,6 @@ fn pre_block<O: Op>(
 ) {
     let (_, h, hw) = op.dims();
     let zeros = op.zeros();
-    bf.rows(hw);
     let Bufs {
         a: br,
         b: red,
@@ -996,8 +1010,10 @@ fn post_pass<O: Op>(
         .par_chunks_mut(FUSED_ROWS * hw)
         .zip(s1.par_chunks_mut(FUSED_ROWS * hw))
         .enumerate()
-        .map_init(Bufs::default, |bf, (bk, (s0, s1))| {
-            post_block(op, rhs, xr, coarse, stats, bf, bk, s0, s1)
+        .map(|(bk, (s0, s1))| {
+            with_scratch(hw, |bf| {
+                post_block(op, rhs, xr, coarse, stats, bf, bk, s0, s1)
+            })
         })
         .collect();
     stats.map(|_| {
@@ -1042,7 +1058,6 @@ fn post_block<O: Op>(
 ) -> Vec<RowStat> {
     let (_, h, hw) = op.dims();
     let zeros = op.zeros();
-    bf.rows(hw);
     let Bufs {
         a: cred,
         b: black,
@@ -1163,8 +1178,10 @@ fn update_p_apply<O: Op>(
         .zip(p1.par_chunks_mut(n))
         .zip(a0.par_chunks_mut(n).zip(a1.par_chunks_mut(n)))
         .enumerate()
-        .map_init(Bufs::default, |bf, (bk, (p, a))| {
-            p_apply_block(op, s, mean_s, beta, p_old, bf, bk, p, a)
+        .map(|(bk, (p, a))| {
+            with_scratch(hw, |bf| {
+                p_apply_block(op, s, mean_s, beta, p_old, bf, bk, p, a)
+            })
         })
         .collect();
     parts.iter().sum()
@@ -1191,7 +1208,6 @@ fn p_apply_block<O: Op>(
 ) -> f64 {
     let (_, h, hw) = op.dims();
     let zeros = op.zeros();
-    bf.rows(hw);
     let Bufs {
         a: q0,
         b: q1,
