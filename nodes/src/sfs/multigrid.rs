@@ -431,7 +431,9 @@ std::thread_local! {
     /// Each thread's scratch for the passes' rows, kept from pass to pass:
     /// a fresh one per task (as `for_each_init` gives) was a zeroed
     /// allocation for every block of every pass. Every entry a pass reads
-    /// it writes first, so what an earlier pass left does not matter.
+    /// it writes first, so what an earlier pass left does not matter. It
+    /// holds at most 20 rows of the widest grid solved on the thread (under
+    /// 1 MB per thread at 20 MP).
     static SCRATCH: std::cell::RefCell<Bufs> = std::cell::RefCell::new(Bufs::default());
 }
 
