@@ -432,8 +432,8 @@ std::thread_local! {
     /// a fresh one per task (as `for_each_init` gives) was a zeroed
     /// allocation for every block of every pass. Every entry a pass reads
     /// it writes first, so what an earlier pass left does not matter. It
-    /// holds at most 20 rows of the widest grid solved on the thread (under
-    /// 1 MB per thread at 20 MP).
+    /// holds three windows of at most 20 rows and four rows of the widest
+    /// grid solved on the thread (under 1 MB per thread at 20 MP).
     static SCRATCH: std::cell::RefCell<Bufs> = std::cell::RefCell::new(Bufs::default());
 }
 
