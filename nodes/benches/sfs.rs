@@ -479,13 +479,19 @@ fn bench_preview(c: &mut Criterion) {
         }
     }
     if report() {
-        for lambda in [2.25, 4.0] {
+        let runs = [
+            (2.25, 0.0),
+            (4.0, 0.0),
+            (Settings::default().lambda, LIGHT_TURN_DEG),
+        ];
+        for (lambda, turn) in runs {
             let s = Settings {
                 lambda,
                 ..Settings::default()
             };
+            let l = turn_light(light, turn);
             let t0 = std::time::Instant::now();
-            let (z, n, rep) = sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap();
+            let (z, n, rep) = sfs(&y, &labels, l, &zr, &jobs, &s, &|_| Ok(())).unwrap();
             let dt = t0.elapsed().as_secs_f64();
             // A hash of the output's bits, to tell a same-bits change.
             let bits = z
@@ -496,7 +502,7 @@ fn bench_preview(c: &mut Criterion) {
                 .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
                     (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
                 });
-            eprintln!("preview λ {lambda}: {dt:.3} s, output bits {bits:016x}");
+            eprintln!("preview λ {lambda} light +{turn}°: {dt:.3} s, output bits {bits:016x}");
             for (l, r) in &rep.segments {
                 let lv: Vec<_> = r
                     .levels
@@ -525,7 +531,36 @@ fn bench_preview(c: &mut Criterion) {
             })
         });
     }
+    // A change of light: the scene's light and the same light turned by
+    // `LIGHT_TURN_DEG` about the view axis (a drag of the light widget),
+    // alternately, at the default λ.
+    let turned = turn_light(light, LIGHT_TURN_DEG);
+    for (name, mode) in [
+        ("quarter_of_20MP_light_change", Mode::Coupled),
+        ("quarter_of_20MP_light_change_paper", Mode::Paper),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                flip = !flip;
+                let s = Settings {
+                    mode,
+                    ..Settings::default()
+                };
+                let l = if flip { turned } else { light };
+                sfs(&y, &labels, l, &zr, &jobs, &s, &|_| Ok(())).unwrap()
+            })
+        });
+    }
     g.finish();
+}
+
+/// How far the light-change bench turns the light about the view axis.
+const LIGHT_TURN_DEG: f32 = 10.0;
+
+/// `l` turned by `deg` about the view axis.
+fn turn_light(l: [f32; 3], deg: f32) -> [f32; 3] {
+    let (s, c) = deg.to_radians().sin_cos();
+    [l[0] * c - l[1] * s, l[0] * s + l[1] * c, l[2]]
 }
 
 /// `SFS_BENCH_REPORT=truth`: the preview's λ re-runs with the settings of
