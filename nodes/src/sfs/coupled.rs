@@ -752,8 +752,7 @@ pub fn energy_terms(
                 };
                 acc = energy_row(&row, light, acc);
             }
-            let [ed, es] = acc;
-            [ed, es]
+            acc
         })
         .collect();
     let (ed, es) = rows
