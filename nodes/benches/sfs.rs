@@ -513,40 +513,30 @@ fn bench_preview(c: &mut Criterion) {
             }
         }
     }
-    // The default mode, and the literal one (which the Tabitha graph uses).
-    let mut flip = false;
-    for (name, mode) in [
-        ("quarter_of_20MP_lambda_change", Mode::Coupled),
-        ("quarter_of_20MP_lambda_change_paper", Mode::Paper),
-    ] {
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                flip = !flip;
-                let s = Settings {
-                    mode,
-                    lambda: if flip { 2.25 } else { 4.0 },
-                    ..Settings::default()
-                };
-                sfs(&y, &labels, light, &zr, &jobs, &s, &|_| Ok(())).unwrap()
-            })
-        });
-    }
-    // A change of light: the scene's light and the same light turned by
-    // `LIGHT_TURN_DEG` about the view axis (a drag of the light widget),
-    // alternately, at the default λ.
+    // The default mode, and the literal one (which the Tabitha graph uses),
+    // after a change of λ (2.25 and 4, alternately) and after a change of
+    // light (the scene's light and the same light turned by
+    // `LIGHT_TURN_DEG` about the view axis, a drag of the light widget,
+    // alternately, at the default λ).
     let turned = turn_light(light, LIGHT_TURN_DEG);
-    for (name, mode) in [
-        ("quarter_of_20MP_light_change", Mode::Coupled),
-        ("quarter_of_20MP_light_change_paper", Mode::Paper),
+    let d = Settings::default();
+    let mut flip = false;
+    for (name, mode, by_light) in [
+        ("quarter_of_20MP_lambda_change", Mode::Coupled, false),
+        ("quarter_of_20MP_lambda_change_paper", Mode::Paper, false),
+        ("quarter_of_20MP_light_change", Mode::Coupled, true),
+        ("quarter_of_20MP_light_change_paper", Mode::Paper, true),
     ] {
         g.bench_function(name, |b| {
             b.iter(|| {
                 flip = !flip;
-                let s = Settings {
-                    mode,
-                    ..Settings::default()
+                let (lambda, l) = match (by_light, flip) {
+                    (false, true) => (2.25, light),
+                    (false, false) => (4.0, light),
+                    (true, true) => (d.lambda, turned),
+                    (true, false) => (d.lambda, light),
                 };
-                let l = if flip { turned } else { light };
+                let s = Settings { mode, lambda, ..d };
                 sfs(&y, &labels, l, &zr, &jobs, &s, &|_| Ok(())).unwrap()
             })
         });
