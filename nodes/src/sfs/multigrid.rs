@@ -1591,31 +1591,21 @@ impl Multigrid {
         self.cg(bnorm, r, ap, z, tol, max_iterations, check, ns)
     }
 
-    /// A fine-level buffer of zeros (from the pool when it has one).
-    fn buffer(&mut self) -> Split<f32> {
-        match self.pool.pop() {
-            Some(mut v) => {
-                v.c.iter_mut().for_each(|c| c.fill(0.0));
-                v
-            }
-            None => {
-                let (w, h) = self.fine.size();
-                Split::filled(w, h, 0.0)
-            }
-        }
-    }
-
     /// A fine-level buffer for a result that overwrites every entry before
     /// anything reads it: from the pool as it is (finite values of an earlier
     /// solve), or zeros.
     fn scratch(&mut self) -> Split<f32> {
-        match self.pool.pop() {
-            Some(v) => v,
-            None => {
-                let (w, h) = self.fine.size();
-                Split::filled(w, h, 0.0)
-            }
-        }
+        self.pool.pop().unwrap_or_else(|| {
+            let (w, h) = self.fine.size();
+            Split::filled(w, h, 0.0)
+        })
+    }
+
+    /// A fine-level buffer of zeros (from the pool when it has one).
+    fn buffer(&mut self) -> Split<f32> {
+        let mut v = self.scratch();
+        v.c.iter_mut().for_each(|c| c.fill(0.0));
+        v
     }
 
     /// A copy of the fine-level `b` in a buffer of the pool.
