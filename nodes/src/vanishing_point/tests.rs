@@ -727,3 +727,103 @@ fn dump_segments() {
         std::fs::write(format!("/tmp/vpseg/{name}.csv"), csv).unwrap();
     }
 }
+
+/// Whether `(x, y)` lies inside the polygon `poly` (even-odd rule).
+fn inside(poly: &[(f64, f64)], x: f64, y: f64) -> bool {
+    let mut c = false;
+    for (i, &(ax, ay)) in poly.iter().enumerate() {
+        let (bx, by) = poly[(i + 1) % poly.len()];
+        if (ay > y) != (by > y) && x < ax + (y - ay) * (bx - ax) / (by - ay) {
+            c = !c;
+        }
+    }
+    c
+}
+
+/// Fra Angelico with the two figures outlined, as a user marks them for the
+/// scene (they are its frontal planes) and as the low-confidence note
+/// advises: `lines_in` set to false on both, so the robe's folds and the
+/// wing's feathers, which outvote the loggia unrestricted (19 % off), no
+/// longer count. The outlines are rough polygons (about ten corners each,
+/// drawn on a 1024 px wide view); grown or shrunk by 10–20 % about their
+/// centres they give the same point, so the result does not hang on how
+/// closely the user draws. (Their bounding boxes do not do: they also hide
+/// the central column and the door, and the estimate then fails.) The
+/// support that is left is short, so the estimate stays below the
+/// confidence bar: right, but flagged, as on the *Pietà*.
+#[test]
+fn fra_angelico_with_the_figures_marked() {
+    let g = painting("tests/data/paintings/fra_angelico_annunciation_san_marco.jpg");
+    let (w, h) = g.size();
+    let diag = (w as f64).hypot(h as f64);
+    let k = w as f64 / 1024.0;
+    let angel: &[(f64, f64)] = &[
+        (120.0, 380.0),
+        (300.0, 250.0),
+        (405.0, 238.0),
+        (500.0, 238.0),
+        (500.0, 335.0),
+        (470.0, 400.0),
+        (495.0, 665.0),
+        (235.0, 665.0),
+        (300.0, 500.0),
+        (320.0, 400.0),
+    ];
+    let mary: &[(f64, f64)] = &[
+        (545.0, 585.0),
+        (600.0, 450.0),
+        (655.0, 300.0),
+        (665.0, 205.0),
+        (775.0, 205.0),
+        (785.0, 290.0),
+        (865.0, 460.0),
+        (855.0, 615.0),
+        (700.0, 645.0),
+        (600.0, 610.0),
+    ];
+    for grow in [0.9, 1.0, 1.2] {
+        // The outline grown by `grow` about its mean corner, in painting pixels.
+        let outline = |poly: &[(f64, f64)]| -> Vec<(f64, f64)> {
+            let n = poly.len() as f64;
+            let cx = poly.iter().map(|p| p.0).sum::<f64>() / n;
+            let cy = poly.iter().map(|p| p.1).sum::<f64>() / n;
+            poly.iter()
+                .map(|p| ((cx + grow * (p.0 - cx)) * k, (cy + grow * (p.1 - cy)) * k))
+                .collect()
+        };
+        let (a, m) = (outline(angel), outline(mary));
+        let labels = Labels::from_raster(Raster::from_fn(w, h, |x, y| {
+            let (x, y) = (x as f64, y as f64);
+            if inside(&a, x, y) {
+                2
+            } else if inside(&m, x, y) {
+                3
+            } else {
+                1
+            }
+        }));
+        let mut marks = BTreeMap::new();
+        marks.insert("segment_2".to_string(), ParamValue::Bool(false));
+        marks.insert("segment_3".to_string(), ParamValue::Bool(false));
+        let out = eval(
+            g.clone(),
+            Some(labels),
+            &[("lines_in", ParamValue::Map(marks))],
+            1.0,
+        )
+        .unwrap();
+        let s = scene_of(&out);
+        let [x, y] = s.vanishing_point;
+        let err = (x - FRA_ANGELICO_VP[0]).hypot(y - FRA_ANGELICO_VP[1]);
+        eprintln!(
+            "fra angelico, figures marked (outlines ×{grow}): ({x:.1}, {y:.1}) err {err:.1} px \
+             = {:.2} % of the diagonal, confidence {:.2}",
+            100.0 * err / diag,
+            s.confidence
+        );
+        assert!(
+            err < TOLERANCE_DIAGONALS * diag,
+            "outlines ×{grow}: ({x:.1}, {y:.1}) is {err:.1} px off"
+        );
+    }
+}
