@@ -4,6 +4,14 @@
 //! one blend weight changes, blend and downstream with the mesh excluded
 //! (target < 100 ms): the relief height map alone, and with the height PNG
 //! and the shaded preview.
+//!
+//! Group `tabitha_3x_quarter`: the issue's preview case on a real painting.
+//! The fresco enlarged 3× (6336×3240, 20.5 MP, made by the bench in a
+//! temporary folder) and evaluated at scale 0.25 (1584×810), then `sfs`
+//! alone re-run after a change of λ or of the light (alternating two values,
+//! so no run is a cache hit), in the default `coupled` mode and in the
+//! graph's `paper` mode. Target (issue 6): under 1 s.
+//! `TABITHA_BENCH_GROUP=3x` runs only this group, `=1x` only the other.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 /// The binary's allocator (`src/main.rs`).
@@ -21,7 +29,15 @@ fn ports(list: &[&str]) -> Vec<PortRef> {
     list.iter().map(|p| PortRef::parse(p).unwrap()).collect()
 }
 
+/// Which groups run (`TABITHA_BENCH_GROUP`, default both).
+fn group_on(name: &str) -> bool {
+    std::env::var("TABITHA_BENCH_GROUP").map_or(true, |g| g == name)
+}
+
 fn bench_tabitha(c: &mut Criterion) {
+    if !group_on("1x") {
+        return;
+    }
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/tabitha.ron");
     let mut g = file::load(&path).unwrap();
     let mut group = c.benchmark_group("tabitha_2112x1080");
@@ -68,5 +84,88 @@ fn bench_tabitha(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_tabitha);
+/// The sfs re-run on the 3× copy at a quarter scale (see the module doc).
+fn bench_tabitha_3x_quarter(c: &mut Criterion) {
+    if !group_on("3x") {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut g = file::load(&root.join("graphs/tabitha.ron")).unwrap();
+    let fresco = image::open(root.join("assets/paintings/masolino_tabitha.jpeg"))
+        .unwrap()
+        .to_rgb8();
+    let (w, h) = fresco.dimensions();
+    let big = image::imageops::resize(
+        &fresco,
+        3 * w,
+        3 * h,
+        image::imageops::FilterType::CatmullRom,
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("tabitha_3x.png");
+    big.save(&copy).unwrap();
+    drop(big);
+    let engine = Engine::new(EngineConfig::default());
+    let run = |g: &rilievo::graph::Graph, engine: &Engine| {
+        let mut req = Request::new(g);
+        req.scale = 0.25;
+        req.bindings.insert("painting".into(), copy.clone());
+        req.targets = ports(&["sfs.z_main"]);
+        let e = engine.evaluate(&req).unwrap();
+        assert!(e.ok() && e.computed().contains(&"sfs"));
+    };
+    let mut group = c.benchmark_group("tabitha_3x_quarter");
+    group.sample_size(10);
+    // The graph's light (and `sfs` has the default λ, 2.25).
+    let light = [-0.5, 0.25, 0.83];
+    // The k-th run's value: the two alternate, each nudged by k so that no
+    // run is a cache hit (the engine keeps every result it computed).
+    let value = |change: &str, k: usize| -> ParamValue {
+        let nudge = k as f64 * 1e-7;
+        if change == "lambda" {
+            ParamValue::Float(if k % 2 == 0 { 2.25 } else { 4.0 } + nudge)
+        } else {
+            // The light turned about the view axis: 0° or 10° (a drag of the light widget).
+            let a = if k % 2 == 0 { 10f64.to_radians() } else { 0.0 } + nudge;
+            let (s, c) = a.sin_cos();
+            ParamValue::Vec3([
+                c * light[0] - s * light[1],
+                s * light[0] + c * light[1],
+                light[2],
+            ])
+        }
+    };
+    for mode in ["coupled", "paper"] {
+        g.set_param("sfs", "mode", ParamValue::Text(mode.into()))
+            .unwrap();
+        for change in ["lambda", "light"] {
+            let (node, param) = if change == "lambda" {
+                ("sfs", "lambda")
+            } else {
+                ("light", "direction")
+            };
+            // The first evaluation (everything upstream) outside the timing.
+            let mut k = 1;
+            g.set_param(node, param, value(change, k)).unwrap();
+            run(&g, &engine);
+            group.bench_function(format!("sfs_{mode}_{change}_change"), |b| {
+                b.iter(|| {
+                    k += 1;
+                    g.set_param(node, param, value(change, k)).unwrap();
+                    run(&g, &engine);
+                })
+            });
+            // Back to the graph's own value for the next bench.
+            let own = if change == "lambda" {
+                ParamValue::Float(2.25)
+            } else {
+                ParamValue::Vec3(light)
+            };
+            g.set_param(node, param, own).unwrap();
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_tabitha, bench_tabitha_3x_quarter);
 criterion_main!(benches);
