@@ -123,10 +123,10 @@ fn bench_tabitha_3x_quarter(c: &mut Criterion) {
     let value = |change: &str, k: usize| -> ParamValue {
         let nudge = k as f64 * 1e-7;
         if change == "lambda" {
-            ParamValue::Float(if k % 2 == 0 { 2.25 } else { 4.0 } + nudge)
+            ParamValue::Float(if k.is_multiple_of(2) { 2.25 } else { 4.0 } + nudge)
         } else {
             // The light turned about the view axis: 0° or 10° (a drag of the light widget).
-            let a = if k % 2 == 0 { 10f64.to_radians() } else { 0.0 } + nudge;
+            let a = if k.is_multiple_of(2) { 10f64.to_radians() } else { 0.0 } + nudge;
             let (s, c) = a.sin_cos();
             ParamValue::Vec3([
                 c * light[0] - s * light[1],
