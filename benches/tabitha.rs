@@ -126,7 +126,11 @@ fn bench_tabitha_3x_quarter(c: &mut Criterion) {
             ParamValue::Float(if k.is_multiple_of(2) { 2.25 } else { 4.0 } + nudge)
         } else {
             // The light turned about the view axis: 0° or 10° (a drag of the light widget).
-            let a = if k.is_multiple_of(2) { 10f64.to_radians() } else { 0.0 } + nudge;
+            let a = if k.is_multiple_of(2) {
+                10f64.to_radians()
+            } else {
+                0.0
+            } + nudge;
             let (s, c) = a.sin_cos();
             ParamValue::Vec3([
                 c * light[0] - s * light[1],
