@@ -116,8 +116,10 @@ fn bench_tabitha_3x_quarter(c: &mut Criterion) {
     };
     let mut group = c.benchmark_group("tabitha_3x_quarter");
     group.sample_size(10);
-    // The graph's light (and `sfs` has the default λ, 2.25).
-    let light = [-0.5, 0.25, 0.83];
+    // The graph's light.
+    let Some(ParamValue::Vec3(light)) = g.param("light", "direction") else {
+        panic!("the Tabitha graph's light has a direction");
+    };
     // The k-th run's value: the two alternate, each nudged by k so that no
     // run is a cache hit (the engine keeps every result it computed).
     let value = |change: &str, k: usize| -> ParamValue {
@@ -148,6 +150,7 @@ fn bench_tabitha_3x_quarter(c: &mut Criterion) {
             } else {
                 ("light", "direction")
             };
+            let own = g.param(node, param).unwrap();
             // The first evaluation (everything upstream) outside the timing.
             let mut k = 1;
             g.set_param(node, param, value(change, k)).unwrap();
@@ -160,11 +163,6 @@ fn bench_tabitha_3x_quarter(c: &mut Criterion) {
                 })
             });
             // Back to the graph's own value for the next bench.
-            let own = if change == "lambda" {
-                ParamValue::Float(2.25)
-            } else {
-                ParamValue::Vec3(light)
-            };
             g.set_param(node, param, own).unwrap();
         }
     }

@@ -480,8 +480,8 @@ fn low_confidence_note(e: &VpEstimate) -> String {
     }
     format!(
         "low confidence ({:.2} < {CONFIDENT}): {}; check it: restrict `lines_in` to the \
-         architecture (or set the figures' segments to false in it), or set `mode` to \"lines\" and draw two or more orthogonals, or to \
-         \"manual\"",
+         architecture (or set the figures' segments to false in it), or set `mode` to \
+         \"lines\" and draw two or more orthogonals, or to \"manual\"",
         e.confidence,
         why.join("; ")
     )

@@ -728,21 +728,10 @@ fn dump_segments() {
     }
 }
 
-/// Whether `(x, y)` lies inside the polygon `poly` (even-odd rule).
-fn inside(poly: &[(f64, f64)], x: f64, y: f64) -> bool {
-    let mut c = false;
-    for (i, &(ax, ay)) in poly.iter().enumerate() {
-        let (bx, by) = poly[(i + 1) % poly.len()];
-        if (ay > y) != (by > y) && x < ax + (y - ay) * (bx - ax) / (by - ay) {
-            c = !c;
-        }
-    }
-    c
-}
-
-/// Fra Angelico with the two figures outlined, as a user marks them for the
-/// scene (they are its frontal planes) and as the low-confidence note
-/// advises: `lines_in` set to false on both, so the robe's folds and the
+/// Fra Angelico with the two figures outlined in an SVG segmentation (read
+/// by `svg_labels`' rasteriser), as a user marks them for the scene (they
+/// are its frontal planes) and as the low-confidence note advises:
+/// `lines_in` set to false on both, so the robe's folds and the
 /// wing's feathers, which outvote the loggia unrestricted (19 % off), no
 /// longer count. The outlines are rough polygons (about ten corners each,
 /// drawn on a 1024 px wide view); grown or shrunk by 10–20 % about their
@@ -791,20 +780,25 @@ fn fra_angelico_with_the_figures_marked() {
                 .map(|p| ((cx + grow * (p.0 - cx)) * k, (cy + grow * (p.1 - cy)) * k))
                 .collect()
         };
-        let (a, m) = (outline(angel), outline(mary));
-        let labels = Labels::from_raster(Raster::from_fn(w, h, |x, y| {
-            let (x, y) = (x as f64, y as f64);
-            if inside(&a, x, y) {
-                2
-            } else if inside(&m, x, y) {
-                3
-            } else {
-                1
-            }
-        }));
+        let polygon = |id: &str, poly: &[(f64, f64)]| {
+            let pts: Vec<String> = outline(poly)
+                .iter()
+                .map(|(x, y)| format!("{x},{y}"))
+                .collect();
+            format!("<polygon id=\"{id}\" points=\"{}\"/>", pts.join(" "))
+        };
+        let svg = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" \
+             viewBox=\"0 0 {w} {h}\">{}{}</svg>",
+            polygon("angel", angel),
+            polygon("mary", mary)
+        );
+        let doc = crate::svg_labels::parse_svg(svg.as_bytes()).unwrap();
+        let (labels, hidden) = crate::svg_labels::rasterize_doc(&doc, (w, h), (1.0, 1.0));
+        assert!(hidden.is_empty(), "{hidden:?}");
         let mut marks = BTreeMap::new();
-        marks.insert("segment_2".to_string(), ParamValue::Bool(false));
-        marks.insert("segment_3".to_string(), ParamValue::Bool(false));
+        marks.insert("angel".to_string(), ParamValue::Bool(false));
+        marks.insert("mary".to_string(), ParamValue::Bool(false));
         let out = eval(
             g.clone(),
             Some(labels),
