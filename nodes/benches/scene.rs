@@ -67,6 +67,7 @@ fn chain(i: &Input) -> Raster<f32> {
         min_length: 0.015 * diag,
         inlier_deg: 1.5,
         exclude_deg: 4.0,
+        pixel: 1.0,
     };
     let vp = auto_vanishing_point(&i.gray, None, &s).unwrap();
     let scene = Scene::new((w, h), vp.estimate.point, vp.estimate.confidence);
@@ -92,6 +93,7 @@ fn bench_scene(c: &mut Criterion) {
         min_length: 0.015 * diag,
         inlier_deg: 1.5,
         exclude_deg: 4.0,
+        pixel: 1.0,
     };
     g.bench_function("vanishing_point", |b| {
         b.iter(|| auto_vanishing_point(&i.gray, None, &s).unwrap())

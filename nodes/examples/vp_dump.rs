@@ -12,15 +12,13 @@ use rilievo_nodes::node::SourceFile;
 use rilievo_nodes::raster::Raster;
 use rilievo_nodes::value::RgbImage;
 use rilievo_nodes::vanishing_point::lines::detect_segments;
-use rilievo_nodes::vanishing_point::{
-    VpSettings, WORK_DIAGONAL_PX, auto_vanishing_point, box_reduce,
-};
+use rilievo_nodes::vanishing_point::{VpSettings, auto_vanishing_point, box_reduce, work_factor};
 use rilievo_nodes::{CancelToken, EvalCtx, Limits};
 use rilievo_synth::{RoomConfig, RoomScene};
 
 fn run(name: &str, g: &Raster<f32>, truth: Option<[f64; 2]>) {
     let diag = (g.width() as f64).hypot(g.height() as f64);
-    let factor = (diag / WORK_DIAGONAL_PX).ceil().max(1.0) as usize;
+    let factor = work_factor(diag);
     let work = box_reduce(g, factor);
     let segs = detect_segments(&work, 0.015 * diag / factor as f64);
     let mut s = format!(
@@ -38,6 +36,7 @@ fn run(name: &str, g: &Raster<f32>, truth: Option<[f64; 2]>) {
         min_length: 0.015 * diag,
         inlier_deg: 1.5,
         exclude_deg: 4.0,
+        pixel: 1.0,
     };
     let t = std::time::Instant::now();
     match auto_vanishing_point(g, None, &st) {

@@ -4,8 +4,8 @@
 //!
 //! Automatic mode detects straight line segments on the lightness image
 //! ([`lines`], an LSD-style detector run on a copy reduced to a diagonal of
-//! about [`WORK_DIAGONAL_PX`] pixels, so the result hardly depends on the
-//! preview scale and a 20 MP painting costs what a 2 MP one does) and
+//! about [`WORK_DIAGONAL_PX`] pixels, so a 20 MP painting costs what a 2 MP
+//! one does) and
 //! intersects them robustly ([`robust`]: seeded RANSAC over pairs scored by
 //! how evenly the supporting segments surround the candidate, a preference
 //! for points inside the picture, then length-weighted least squares),
@@ -13,7 +13,13 @@
 //! agree, low for a few short edges, a one-sided fan, or a support no larger
 //! than randomly directed segments would give the best point of the search;
 //! below [`CONFIDENT`]
-//! the scene's report asks the user to check V). Manual mode takes a point in
+//! the scene's report asks the user to check V and lists the next best
+//! distinct candidates, [`ALTERNATIVES`] at most, in painting pixels, ready
+//! for `point`). The inlier tolerance's floor for short segments is one
+//! pixel of the painting at full resolution, so a preview whose reduced copy
+//! is the full run's gives the full run's estimate; where the preview's copy
+//! is smaller, the notes say the full-resolution estimate may differ.
+//! Manual mode takes a point in
 //! painting pixels; lines mode takes orthogonals the user draws along the
 //! painting (two ends each) and puts V where they meet, reporting how far
 //! each drawn line misses it.
@@ -36,7 +42,7 @@ use crate::scene::Scene;
 use crate::value::{Labels, PortType, Stat, Value};
 use lines::{LineSegment, detect_segments};
 use robust::{
-    FULL_SPREAD, RobustSettings, STRENGTH_DIAGONALS, VpEstimate, VpFailure, robust_vanishing_point,
+    FULL_SPREAD, RobustSettings, STRENGTH_DIAGONALS, VpEstimate, VpFailure, robust_candidates,
 };
 
 /// Line detection runs on a copy reduced by an integer factor to a diagonal
@@ -60,6 +66,13 @@ pub const MIN_GAP_DIAGONALS: f64 = 0.01;
 /// Annunciation) 0.22 or less.
 pub const CONFIDENT: f64 = 0.45;
 
+/// A flagged estimate's note lists up to this many other candidate points,
+/// best first (see [`robust::robust_candidates`]).
+pub const ALTERNATIVES: usize = 5;
+/// Candidates closer than this many image diagonals to a better one are not
+/// listed: they are the same point found again.
+pub const SEPARATION_DIAGONALS: f64 = 0.05;
+
 /// Settings of the automatic estimate, lengths in pixels of the input.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VpSettings {
@@ -69,12 +82,21 @@ pub struct VpSettings {
     pub inlier_deg: f64,
     /// Segments within this many degrees of horizontal or vertical are ignored.
     pub exclude_deg: f64,
+    /// One pixel of the painting at full resolution, in pixels of the input
+    /// (the evaluation scale): a detected segment's direction counts as known
+    /// to one such pixel over its length, its smallest inlier tolerance. In
+    /// the painting's pixels, not the input's or the reduced copy's, so that
+    /// a preview whose reduced copy is the full run's gives the full run's
+    /// estimate (`docs/DECISIONS.md`).
+    pub pixel: f64,
 }
 
 impl VpSettings {
-    /// The node's parameters for an image of diagonal `diag` pixels.
-    pub fn from_params(params: &Params, diag: f64) -> Result<Self, NodeError> {
+    /// The node's parameters for an image of diagonal `diag` pixels
+    /// evaluated at `scale`.
+    pub fn from_params(params: &Params, diag: f64, scale: f64) -> Result<Self, NodeError> {
         Ok(Self {
+            pixel: scale,
             min_length: params.float("min_length_frac")? * diag,
             inlier_deg: params.float("inlier_deg")?,
             exclude_deg: params.float("exclude_deg")?,
@@ -92,6 +114,10 @@ pub struct AutoVp {
     pub segments: Vec<LineSegment>,
     /// How many of them `lines_in` kept.
     pub kept: usize,
+    /// The next best distinct candidates, best first (at most
+    /// [`ALTERNATIVES`], each at least [`SEPARATION_DIAGONALS`] from the
+    /// estimate and from one another).
+    pub alternatives: Vec<VpEstimate>,
 }
 
 /// Which segments' lines count: label → true (use) / false (ignore).
@@ -107,7 +133,7 @@ pub fn auto_vanishing_point(
 ) -> Result<AutoVp, NodeError> {
     let (w, h) = gray.size();
     let diag = (w as f64).hypot(h as f64);
-    let factor = (diag / WORK_DIAGONAL_PX).ceil().max(1.0) as usize;
+    let factor = work_factor(diag);
     let work = box_reduce(gray, factor);
     let f = factor as f64;
     let segments: Vec<LineSegment> = detect_segments(&work, s.min_length / f)
@@ -132,8 +158,15 @@ pub fn auto_vanishing_point(
         diagonal: diag,
         bounds: Some([0.0, 0.0, w as f64, h as f64]),
         iterations: ITERATIONS,
+        pixel: s.pixel,
     };
-    let estimate = robust_vanishing_point(&kept, &settings).map_err(|e| match e {
+    let mut found = robust_candidates(
+        &kept,
+        &settings,
+        1 + ALTERNATIVES,
+        SEPARATION_DIAGONALS * diag,
+    )
+    .map_err(|e| match e {
         VpFailure::TooFewSegments { usable } => NodeError::Invalid(format!(
             "found {usable} usable straight line segment(s) ({} detected, {} kept by \
              `lines_in`, those within `exclude_deg` of horizontal or vertical or shorter \
@@ -148,11 +181,26 @@ pub fn auto_vanishing_point(
             kept.len()
         )),
     })?;
+    let estimate = found.remove(0);
     Ok(AutoVp {
         estimate,
         kept: kept.len(),
         segments,
+        alternatives: found,
     })
+}
+
+/// The integer factor by which an image of diagonal `diag` pixels is
+/// reduced for line detection (to a diagonal of at most about
+/// [`WORK_DIAGONAL_PX`]).
+pub fn work_factor(diag: f64) -> usize {
+    (diag / WORK_DIAGONAL_PX).ceil().max(1.0) as usize
+}
+
+/// The diagonal of the reduced copy lines are detected on, for an image of
+/// diagonal `diag` pixels.
+fn work_diagonal(diag: f64) -> f64 {
+    diag / work_factor(diag) as f64
 }
 
 /// Whether segment `g` passes the `lines_in` filter: at least half of nine
@@ -321,8 +369,9 @@ impl Node for VanishingPoint {
          (LSD-style detector, seeded RANSAC scored by the spread of the supporting lines \
          around V, weighted least squares) with a confidence in [0, 1] = strength of the \
          support × its spread around V × its significance over chance (stats \
-         `support_diag`, `spread`, `significance_sigma`); or given by hand, as a point or as \
-         orthogonals drawn along the painting (V where they meet, with each line's miss)."
+         `support_diag`, `spread`, `significance_sigma`); a flagged estimate's notes list the \
+         next best distinct candidates; or given by hand, as a point or as orthogonals drawn \
+         along the painting (V where they meet, with each line's miss)."
     }
     fn inputs(&self) -> &'static [PortSpec] {
         INPUTS
@@ -392,7 +441,7 @@ impl Node for VanishingPoint {
             scene
         } else {
             ctx.progress(0.0)?;
-            let s = VpSettings::from_params(params, diag)?;
+            let s = VpSettings::from_params(params, diag, ctx.scale)?;
             match auto_vanishing_point(gray, labels.map(|l| (l.as_ref(), &filter)), &s) {
                 Ok(found) => {
                     let e = &found.estimate;
@@ -412,8 +461,26 @@ impl Node for VanishingPoint {
                         found.segments.len(),
                         e.rms_deg
                     ));
+                    // A preview whose reduced copy is smaller than the full
+                    // run's sees less of the painting's lines.
+                    let (here, full) = (work_diagonal(diag), work_diagonal(diag / ctx.scale));
+                    if here < 0.99 * full {
+                        scene.notes.push(format!(
+                            "at this scale the lines were detected on a {here:.0} px (diagonal) \
+                             copy, where the full resolution uses {full:.0} px: the full-resolution \
+                             estimate may differ; check V there, or set it with `mode` \
+                             \"manual\" or \"lines\" so that every scale uses the same point"
+                        ));
+                    }
                     if e.confidence < CONFIDENT {
                         scene.notes.push(low_confidence_note(e));
+                        if !found.alternatives.is_empty() {
+                            // In painting pixels, as `point` takes them.
+                            let k = ctx.point_scale(size, "point").unwrap_or(ctx.scale);
+                            scene
+                                .notes
+                                .push(alternatives_note(&found.alternatives, 1.0 / k));
+                        }
                     }
                     scene
                 }
@@ -484,6 +551,27 @@ fn low_confidence_note(e: &VpEstimate) -> String {
          \"lines\" and draw two or more orthogonals, or to \"manual\"",
         e.confidence,
         why.join("; ")
+    )
+}
+
+/// The scene note listing a flagged estimate's other candidates, their
+/// points multiplied by `to_painting` (input to painting pixels).
+fn alternatives_note(alternatives: &[VpEstimate], to_painting: f64) -> String {
+    let list: Vec<String> = alternatives
+        .iter()
+        .map(|a| {
+            format!(
+                "({:.0}, {:.0}) confidence {:.2}",
+                a.point[0] * to_painting,
+                a.point[1] * to_painting,
+                a.confidence
+            )
+        })
+        .collect();
+    format!(
+        "other candidates, best scored first (painting px; to use one, set `mode` to \
+         \"manual\" and `point` to it): {}",
+        list.join("; ")
     )
 }
 

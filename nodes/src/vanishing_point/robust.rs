@@ -147,6 +147,9 @@ pub struct RobustSettings {
     pub bounds: Option<[f64; 4]>,
     /// Number of RANSAC hypotheses.
     pub iterations: usize,
+    /// A segment's direction is known to about this length (in the
+    /// segments' units) over its length: its smallest inlier tolerance.
+    pub pixel: f64,
 }
 
 /// Why no vanishing point could be found.
@@ -181,17 +184,23 @@ struct Line {
     dir: [f64; 2],
     normal: [f64; 2],
     len: f64,
+    /// The smallest inlier tolerance (a sine): [`RobustSettings::pixel`]
+    /// over the length.
+    floor: f64,
 }
 
 impl Line {
-    /// The line of segment `g`.
-    fn of(g: &LineSegment) -> Self {
+    /// The line of segment `g`, its direction known to `pixel` (units of
+    /// `g`) over its length.
+    fn of(g: &LineSegment, pixel: f64) -> Self {
         let dir = g.dir();
+        let len = g.length();
         Self {
             mid: g.mid(),
             dir,
             normal: [-dir[1], dir[0]],
-            len: g.length(),
+            len,
+            floor: pixel / len,
         }
     }
 }
@@ -199,7 +208,7 @@ impl Line {
 fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     let ex = s.exclude_deg.to_radians().sin();
     segs.iter()
-        .map(Line::of)
+        .map(|g| Line::of(g, s.pixel))
         .filter(|l| {
             // |sin| of the angle to the x axis and to the y axis.
             let near_h = l.dir[1].abs() < ex;
@@ -213,7 +222,7 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
 /// least `gap` beyond its ends.
 fn supports(l: &Line, v: [f64; 2], tol: f64, gap: f64) -> bool {
     let along = (v[0] - l.mid[0]) * l.dir[0] + (v[1] - l.mid[1]) * l.dir[1];
-    along.abs() >= 0.5 * l.len + gap && sin_to(l, v) < tol.max(1.0 / l.len)
+    along.abs() >= 0.5 * l.len + gap && sin_to(l, v) < tol.max(l.floor)
 }
 
 /// |sin| of the angle between `l` and the direction from its midpoint to `v`.
@@ -285,7 +294,7 @@ fn significance(
         if d < 0.5 * l.len + gap || (dy / d).abs() < ex || (dx / d).abs() < ex {
             continue;
         }
-        let p = (2.0 * tol.max(1.0 / l.len).min(1.0).asin() / range).min(1.0);
+        let p = (2.0 * tol.max(l.floor).min(1.0).asin() / range).min(1.0);
         mean += l.len * p;
         var += l.len * l.len * p * (1.0 - p);
     }
@@ -325,7 +334,7 @@ fn least_squares(lines: &[&Line]) -> Option<[f64; 2]> {
 /// with each segment's perpendicular miss of it, in the segments' units.
 /// `None` when they are (nearly) parallel or a segment has no length.
 pub fn meeting_point(segs: &[LineSegment]) -> Option<([f64; 2], Vec<f64>)> {
-    let lines: Vec<Line> = segs.iter().map(Line::of).collect();
+    let lines: Vec<Line> = segs.iter().map(|g| Line::of(g, 1.0)).collect();
     if lines.iter().any(|l| l.len.is_nan() || l.len <= 0.0) {
         return None;
     }
@@ -343,17 +352,69 @@ pub fn robust_vanishing_point(
     segs: &[LineSegment],
     s: &RobustSettings,
 ) -> Result<VpEstimate, VpFailure> {
+    Ok(robust_candidates(segs, s, 1, 0.0)?.remove(0))
+}
+
+/// The `count` best distinct vanishing points of `segs`, best first: the
+/// first is [`robust_vanishing_point`]'s estimate; each next one is the
+/// best-scoring hypothesis of the search lying farther than `separation`
+/// from every candidate already taken (before and after its refinement),
+/// refined and measured the same way. Fewer when the search has no more.
+pub fn robust_candidates(
+    segs: &[LineSegment],
+    s: &RobustSettings,
+    count: usize,
+    separation: f64,
+) -> Result<Vec<VpEstimate>, VpFailure> {
     let lines = usable_lines(segs, s);
     if lines.len() < 2 {
         return Err(VpFailure::TooFewSegments {
             usable: lines.len(),
         });
     }
+    let pairs = lines.len() * (lines.len() - 1) / 2;
+    let mut hyps = hypotheses(&lines, s);
+    if hyps.is_empty() {
+        return Err(VpFailure::NoIntersection);
+    }
+    // Best first; among equal scores the earlier hypothesis (the search's
+    // own tie rule: a later one must score strictly higher).
+    hyps.sort_by(|x, y| y.2.total_cmp(&x.2).then(x.0.cmp(&y.0)));
+    let mut taken: Vec<[f64; 2]> = Vec::new();
+    let mut out = Vec::new();
+    let far = |p: [f64; 2], taken: &[[f64; 2]]| {
+        taken
+            .iter()
+            .all(|t| (t[0] - p[0]).hypot(t[1] - p[1]) > separation)
+    };
+    for &(_, v, _) in &hyps {
+        if out.len() >= count {
+            break;
+        }
+        if !out.is_empty() && !far(v, &taken) {
+            continue;
+        }
+        let r = refine(&lines, v, s);
+        if !out.is_empty() && !far(r, &taken) {
+            continue;
+        }
+        taken.push(v);
+        taken.push(r);
+        out.push(measure(&lines, r, s, pairs));
+    }
+    Ok(out)
+}
+
+/// Every hypothesis of the search within `max_distance` of the centre:
+/// `(order, point, score)`. All pairs when there are at most
+/// `iterations` of them, else `iterations` pairs drawn with probability
+/// proportional to their lengths by a fixed-seed generator.
+fn hypotheses(lines: &[Line], s: &RobustSettings) -> Vec<(usize, [f64; 2], f64)> {
     let tol = s.inlier_deg.to_radians().sin();
     let gap = s.min_gap;
     let mut cumulative = Vec::with_capacity(lines.len());
     let mut acc = 0.0;
-    for l in &lines {
+    for l in lines {
         acc += l.len;
         cumulative.push(acc);
     }
@@ -372,42 +433,51 @@ pub fn robust_vanishing_point(
         }
         _ => 1.0,
     };
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
-    let mut best: Option<([f64; 2], f64)> = None;
-    let pairs = lines.len() * (lines.len() - 1) / 2;
-    let consider = |v: [f64; 2], best: &mut Option<([f64; 2], f64)>| {
+    let mut out = Vec::new();
+    let mut consider = |v: [f64; 2]| {
         if near(v) {
-            let sc = score(&lines, v, tol, gap) * weight(v);
-            if best.is_none_or(|(_, b)| sc > b) {
-                *best = Some((v, sc));
-            }
+            let n = out.len();
+            out.push((n, v, score(lines, v, tol, gap) * weight(v)));
         }
     };
+    let pairs = lines.len() * (lines.len() - 1) / 2;
     if pairs <= s.iterations {
         for i in 0..lines.len() {
             for j in i + 1..lines.len() {
                 if let Some(v) = intersect(&lines[i], &lines[j]) {
-                    consider(v, &mut best);
+                    consider(v);
                 }
             }
         }
     } else {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         for _ in 0..s.iterations {
             let (i, j) = (pick(&mut rng), pick(&mut rng));
             if i == j {
                 continue;
             }
             if let Some(v) = intersect(&lines[i], &lines[j]) {
-                consider(v, &mut best);
+                consider(v);
             }
         }
     }
-    let Some((mut v, _)) = best else {
-        return Err(VpFailure::NoIntersection);
+    out
+}
+
+/// `v` moved to the least-squares point of its inliers, re-selected each
+/// round (at most 10 rounds; stops where the inliers do not pin a point).
+fn refine(lines: &[Line], mut v: [f64; 2], s: &RobustSettings) -> [f64; 2] {
+    let tol = s.inlier_deg.to_radians().sin();
+    let near = |v: [f64; 2]| {
+        v[0].is_finite()
+            && v[1].is_finite()
+            && (v[0] - s.centre[0]).hypot(v[1] - s.centre[1]) <= s.max_distance
     };
-    // Refine: least squares over the inliers, re-selected each round.
     for _ in 0..10 {
-        let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol, gap)).collect();
+        let inl: Vec<&Line> = lines
+            .iter()
+            .filter(|l| supports(l, v, tol, s.min_gap))
+            .collect();
         match least_squares(&inl) {
             Some(nv) if near(nv) => {
                 let moved = (nv[0] - v[0]).hypot(nv[1] - v[1]);
@@ -419,6 +489,14 @@ pub fn robust_vanishing_point(
             _ => break,
         }
     }
+    v
+}
+
+/// The estimate at `v`: its support, spread, significance and confidence
+/// (see the module doc), `pairs` the pairs the search could try.
+fn measure(lines: &[Line], v: [f64; 2], s: &RobustSettings, pairs: usize) -> VpEstimate {
+    let tol = s.inlier_deg.to_radians().sin();
+    let gap = s.min_gap;
     let inl: Vec<&Line> = lines.iter().filter(|l| supports(l, v, tol, gap)).collect();
     let inlier_len: f64 = inl.iter().map(|l| l.len).sum();
     let sq: f64 = inl
@@ -437,8 +515,8 @@ pub fn robust_vanishing_point(
     } else {
         0.0
     };
-    let support = score(&lines, v, tol, gap) / s.diagonal.max(1e-9);
-    let sigmas = significance(&lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
+    let support = score(lines, v, tol, gap) / s.diagonal.max(1e-9);
+    let sigmas = significance(lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
     let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
     let mut e = VpEstimate {
         point: v,
@@ -457,7 +535,7 @@ pub fn robust_vanishing_point(
     };
     let [strength, spread, significant] = e.factors();
     e.confidence = (strength * spread * significant).clamp(0.0, 1.0);
-    Ok(e)
+    e
 }
 
 #[cfg(test)]
@@ -475,6 +553,7 @@ mod tests {
             diagonal: 1280.0,
             bounds: None,
             iterations: 500,
+            pixel: 1.0,
         }
     }
 
@@ -589,6 +668,35 @@ mod tests {
         };
         let e = robust_vanishing_point(&segs, &s).unwrap();
         assert!((e.point[0] - v[0]).hypot(e.point[1] - v[1]) < 1e-6, "{e:?}");
+    }
+
+    /// Two pencils of rays, the stronger first: the candidates are the
+    /// estimate, then the other pencil's point, and no near copy of either.
+    #[test]
+    fn candidates_list_distinct_points_best_first() {
+        let (a, b) = ([300.0, 200.0], [700.0, 450.0]);
+        let mut segs: Vec<LineSegment> = [10.0, 50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
+            .iter()
+            .map(|&d| ray(a, d, 40.0, 200.0))
+            .collect();
+        segs.extend(
+            [20.0, 110.0, 200.0, 290.0]
+                .iter()
+                .map(|&d| ray(b, d, 40.0, 150.0)),
+        );
+        let s = settings();
+        let c = robust_candidates(&segs, &s, 3, 50.0).unwrap();
+        assert_eq!(c[0], robust_vanishing_point(&segs, &s).unwrap());
+        let near = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]) < 1.0;
+        assert!(near(c[0].point, a), "{:?}", c[0]);
+        assert!(c.len() >= 2 && near(c[1].point, b), "{c:?}");
+        for (i, x) in c.iter().enumerate() {
+            for y in &c[i + 1..] {
+                let d = (x.point[0] - y.point[0]).hypot(x.point[1] - y.point[1]);
+                assert!(d > 50.0, "{c:?}");
+            }
+        }
+        assert_eq!(robust_candidates(&segs, &s, 1, 50.0).unwrap().len(), 1);
     }
 
     #[test]

@@ -715,7 +715,7 @@ fn dump_segments() {
         let specs = VanishingPoint.params();
         let values: Vec<ParamValue> = specs.iter().map(|p| p.kind.default_value()).collect();
         let files = BTreeMap::new();
-        let s = VpSettings::from_params(&Params::new(specs, &values, &files), diag).unwrap();
+        let s = VpSettings::from_params(&Params::new(specs, &values, &files), diag, 1.0).unwrap();
         let found = auto_vanishing_point(&g, None, &s).unwrap();
         let mut csv = format!("# {w} {h} {:?}\n", found.estimate.point);
         for sg in &found.segments {
@@ -820,4 +820,106 @@ fn fra_angelico_with_the_figures_marked() {
             "outlines ×{grow}: ({x:.1}, {y:.1}) is {err:.1} px off"
         );
     }
+}
+
+/// The candidate points a flagged estimate's note lists, in painting pixels.
+fn listed_candidates(note: &str) -> Vec<[f64; 2]> {
+    let list = note.split_once("): ").map_or("", |(_, l)| l);
+    list.split("; ")
+        .filter_map(|c| {
+            let inner = c.strip_prefix('(')?.split_once(')')?.0;
+            let (x, y) = inner.split_once(", ")?;
+            Some([x.parse().ok()?, y.parse().ok()?])
+        })
+        .collect()
+}
+
+/// Both automatic misses are flagged, and their notes list the right point
+/// among the other candidates (Fra Angelico's third, the plain Perugino's
+/// fifth, each within the tolerance), so a user reading the report can pick
+/// it with `mode` "manual". The listed points are in painting pixels: at a
+/// preview scale of ½ they are the same.
+#[test]
+fn flagged_misses_list_the_right_point_among_the_candidates() {
+    for (name, file, reference) in [
+        (
+            "fra angelico",
+            "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
+            FRA_ANGELICO_VP,
+        ),
+        (
+            "perugino",
+            "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+            PERUGINO_VP,
+        ),
+    ] {
+        let g = painting(file);
+        let diag = (g.width() as f64).hypot(g.height() as f64);
+        let mut at_scale = Vec::new();
+        for scale in [1.0, 0.5] {
+            let input = if scale == 1.0 {
+                g.clone()
+            } else {
+                box_reduce(&g, 2)
+            };
+            let out = eval(input, None, &[], scale).unwrap();
+            let s = scene_of(&out);
+            assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
+            let note = s
+                .notes
+                .iter()
+                .find(|n| n.starts_with("other candidates"))
+                .unwrap_or_else(|| panic!("{name}: no candidates in {:?}", s.notes));
+            eprintln!("{name} at scale {scale}: {note}");
+            let listed = listed_candidates(note);
+            assert!(
+                (2..=ALTERNATIVES).contains(&listed.len()),
+                "{name}: {listed:?}"
+            );
+            let best = listed
+                .iter()
+                .map(|p| (p[0] - reference[0]).hypot(p[1] - reference[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                best < TOLERANCE_DIAGONALS * diag,
+                "{name} at scale {scale}: nearest candidate {best:.1} px off"
+            );
+            at_scale.push(listed);
+        }
+        eprintln!("{name}: {at_scale:?}");
+    }
+}
+
+/// The estimate is a function of the painting, not of the evaluation scale,
+/// where the scale does not change what the detector sees: the *Pietà*
+/// (3277 px diagonal) is reduced ×2 for line detection, so its half-scale
+/// preview is reduced ×1 to the same copy and must give the full run's V
+/// and confidence (the inlier tolerance of short segments is counted in
+/// the painting's pixels; counted in the input's, the preview had been a
+/// confident miss on the figures, 17.8 % off at 0.79). At a third of the
+/// scale the copy is smaller than the full run's, and the notes say so.
+#[test]
+fn a_preview_reduced_to_the_full_runs_copy_gives_the_full_runs_estimate() {
+    let g = painting("tests/data/paintings/perugino_pieta_uffizi.jpg");
+    let run = |f: usize| {
+        let out = eval(box_reduce(&g, f), None, &[], 1.0 / f as f64).unwrap();
+        let s = scene_of(&out);
+        let [x, y] = s.vanishing_point;
+        ([x * f as f64, y * f as f64], s.confidence, s.notes.clone())
+    };
+    let (full, c_full, n_full) = run(1);
+    let (half, c_half, n_half) = run(2);
+    eprintln!("pietà: full {full:?} {c_full:.3}, half {half:?} {c_half:.3}");
+    assert!(
+        (full[0] - half[0]).hypot(full[1] - half[1]) < 1.0,
+        "{full:?} against {half:?}"
+    );
+    assert!((c_full - c_half).abs() < 0.01, "{c_full} against {c_half}");
+    let preview_note = |n: &[String]| n.iter().any(|n| n.starts_with("at this scale"));
+    assert!(
+        !preview_note(&n_full) && !preview_note(&n_half),
+        "{n_half:?}"
+    );
+    let (_, _, n_third) = run(3);
+    assert!(preview_note(&n_third), "{n_third:?}");
 }
