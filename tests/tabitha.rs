@@ -45,6 +45,7 @@ fn tabitha_relief_is_a_closed_solid_with_the_scene_in_depth_order() {
         port("blend.height"),
         port("labels.labels"),
         port("mesh.mesh"),
+        port("overlay.file"),
     ];
     let e = engine.evaluate(&req).unwrap();
     assert!(e.ok(), "{:?}", e.errors());
@@ -95,6 +96,39 @@ fn tabitha_relief_is_a_closed_solid_with_the_scene_in_depth_order() {
     let max_scene = scene.data().iter().copied().fold(0f32, f32::max);
     let max_blend = blend.data().iter().copied().fold(0f32, f32::max);
     assert!(max_blend < 1.5 * max_scene, "{max_blend} vs {max_scene}");
+
+    // The scene overlay: the painting's size at this scale, V marked at the
+    // pinned point, the piazza tinted as a floor.
+    let Some(Value::File(png)) = e.value(&g, &port("overlay.file")) else {
+        panic!("no overlay")
+    };
+    let img = image::load_from_memory(&png.bytes).unwrap().to_rgb8();
+    let (lw, lh) = labels.raster.size();
+    assert_eq!(img.dimensions(), (lw as u32, lh as u32));
+    use rilievo_nodes::scene_overlay::VP;
+    assert_eq!(img.get_pixel(291, 109).0, VP);
+    let (mut n, mut green) = (0, 0);
+    for (x, y, p) in img.enumerate_pixels() {
+        if labels.raster.at(x as usize, y as usize) == &labels_named(labels, "piazza") {
+            n += 1;
+            let [r, g, b] = p.0;
+            green += usize::from(g > r && g > b);
+        }
+    }
+    assert!(
+        n > 0 && green * 10 > n * 9,
+        "{green} of {n} piazza pixels greenish"
+    );
+}
+
+/// The label of the segment called `name`.
+fn labels_named(labels: &Labels, name: &str) -> u32 {
+    labels
+        .segments
+        .iter()
+        .find(|s| s.name == name)
+        .map(|s| s.label)
+        .unwrap()
 }
 
 /// Without its user contacts the portico floor and the cloth fall out of the

@@ -24,7 +24,7 @@
 //!   [`plane_tree`], [`plane_gradients`], [`primitives`], [`inflate`],
 //!   [`light`], [`sfs`], [`detail`], [`blend`], [`relief`], [`mesh`] (with its
 //!   independent validator, [`mesh::validate()`]), [`export_stl`],
-//!   [`export_height`], [`render_preview`].
+//!   [`export_height`], [`render_preview`], [`scene_overlay`].
 //! - Segmentation helpers: [`filter`] (Gaussian blur), [`seg_metrics`]
 //!   (boundary recall, under-segmentation error).
 //! - [`testing`]: tiny inputs of every port type, for registry-wide tests.
@@ -60,6 +60,7 @@ pub mod resample;
 pub mod scene;
 #[cfg(test)]
 mod scene_fixtures;
+pub mod scene_overlay;
 pub mod seg_metrics;
 pub mod segment_ops;
 pub mod segments;
@@ -102,6 +103,7 @@ pub const ALL: &[&dyn Node] = &[
     &export_stl::ExportStl,
     &export_height::ExportHeight,
     &render_preview::RenderPreview,
+    &scene_overlay::SceneOverlay,
 ];
 
 /// The node of kind `kind`.

@@ -188,22 +188,28 @@ pub fn encode_preview(shading: &Raster<f32>, clay: bool) -> Result<Vec<u8>, Node
     } else {
         shading.data().par_iter().map(|&s| srgb8(s)).collect()
     };
+    encode_png8(w, h, clay, &data)
+}
+
+/// An 8-bit sRGB PNG of `data` (`w × h` pixels, RGB triples when `rgb`,
+/// else gray), quickly deflated: previews are re-made after every edit.
+pub fn encode_png8(w: usize, h: usize, rgb: bool, data: &[u8]) -> Result<Vec<u8>, NodeError> {
     let mut out = Vec::new();
     let err = |e: png::EncodingError| NodeError::Invalid(format!("PNG encoding failed: {e}"));
     {
         let mut enc = png::Encoder::new(&mut out, w as u32, h as u32);
-        enc.set_color(if clay {
+        enc.set_color(if rgb {
             png::ColorType::Rgb
         } else {
             png::ColorType::Grayscale
         });
         enc.set_depth(png::BitDepth::Eight);
         // Fast deflate: 5-10x quicker than the default level for a file
-        // about 1.3x larger; the preview is re-rendered after every edit.
+        // about 1.3x larger.
         enc.set_compression(png::Compression::Fast);
         enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
         let mut wr = enc.write_header().map_err(err)?;
-        wr.write_image_data(&data).map_err(err)?;
+        wr.write_image_data(data).map_err(err)?;
         wr.finish().map_err(err)?;
     }
     Ok(out)

@@ -158,6 +158,31 @@ impl Plane {
     }
 }
 
+/// What a detected straight line segment did for the automatic vanishing
+/// point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineRole {
+    /// It points at V within the inlier tolerance.
+    Supports,
+    /// It was used by the search but does not point at V.
+    Usable,
+    /// It was not used: too short, within `exclude_deg` of horizontal or
+    /// vertical, or dropped by `lines_in`.
+    Ignored,
+}
+
+/// A straight line segment the automatic vanishing point was estimated from,
+/// in pixels at the evaluated scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SceneLine {
+    /// One end.
+    pub a: [f64; 2],
+    /// The other end.
+    pub b: [f64; 2],
+    /// What it did for V.
+    pub role: LineRole,
+}
+
 /// The perspective scene of a painting.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
@@ -173,6 +198,12 @@ pub struct Scene {
     pub main_plane: Option<u32>,
     /// Remarks for the user (segments that need a class, ignored contacts…).
     pub notes: Vec<String>,
+    /// The line segments an automatic V was estimated from (empty for a
+    /// manual or drawn V).
+    pub lines: Vec<SceneLine>,
+    /// A flagged automatic V's next best distinct candidates, best first, in
+    /// pixels at the evaluated scale.
+    pub candidates: Vec<[f64; 2]>,
 }
 
 impl Scene {
@@ -185,6 +216,8 @@ impl Scene {
             planes: Vec::new(),
             main_plane: None,
             notes: Vec::new(),
+            lines: Vec::new(),
+            candidates: Vec::new(),
         }
     }
 
@@ -228,6 +261,8 @@ impl Scene {
             .map(|p| 96 + p.name.len() + p.reason.len())
             .sum::<usize>()
             + self.notes.iter().map(String::len).sum::<usize>()
+            + self.lines.len() * std::mem::size_of::<SceneLine>()
+            + self.candidates.len() * 16
     }
 
     /// A readable multi-line report.

@@ -38,11 +38,12 @@ use crate::node::{
     param_error,
 };
 use crate::raster::Raster;
-use crate::scene::Scene;
+use crate::scene::{LineRole, Scene, SceneLine};
 use crate::value::{Labels, PortType, Stat, Value};
 use lines::{LineSegment, detect_segments};
 use robust::{
-    FULL_SPREAD, RobustSettings, STRENGTH_DIAGONALS, VpEstimate, VpFailure, robust_candidates,
+    FULL_SPREAD, RobustSettings, STRENGTH_DIAGONALS, VpEstimate, VpFailure, line_roles,
+    robust_candidates,
 };
 
 /// Line detection runs on a copy reduced by an integer factor to a diagonal
@@ -112,6 +113,8 @@ pub struct AutoVp {
     /// Every segment detected (before the `lines_in` filter and the
     /// horizontal/vertical exclusion), in pixels of the input.
     pub segments: Vec<LineSegment>,
+    /// What each of them did for the estimate.
+    pub roles: Vec<LineRole>,
     /// How many of them `lines_in` kept.
     pub kept: usize,
     /// The next best distinct candidates, best first (at most
@@ -140,14 +143,19 @@ pub fn auto_vanishing_point(
         .iter()
         .map(|g| g.scaled(f))
         .collect();
-    let kept: Vec<LineSegment> = match labels {
+    let allowed: Vec<bool> = match labels {
         Some((l, filter)) if !filter.is_empty() => segments
             .iter()
-            .copied()
-            .filter(|g| line_allowed(g, l, filter))
+            .map(|g| line_allowed(g, l, filter))
             .collect(),
-        _ => segments.clone(),
+        _ => vec![true; segments.len()],
     };
+    let kept: Vec<LineSegment> = segments
+        .iter()
+        .zip(&allowed)
+        .filter(|(_, a)| **a)
+        .map(|(g, _)| *g)
+        .collect();
     let settings = RobustSettings {
         inlier_deg: s.inlier_deg,
         exclude_deg: s.exclude_deg,
@@ -182,10 +190,22 @@ pub fn auto_vanishing_point(
         )),
     })?;
     let estimate = found.remove(0);
+    let roles = line_roles(&segments, &settings, estimate.point)
+        .into_iter()
+        .zip(&allowed)
+        .map(
+            |((usable, supports), &allowed)| match (allowed && usable, supports) {
+                (true, true) => LineRole::Supports,
+                (true, false) => LineRole::Usable,
+                (false, _) => LineRole::Ignored,
+            },
+        )
+        .collect();
     Ok(AutoVp {
         estimate,
         kept: kept.len(),
         segments,
+        roles,
         alternatives: found,
     })
 }
@@ -453,6 +473,16 @@ impl Node for VanishingPoint {
                     stats.push(("spread", Stat::Float(e.spread)));
                     stats.push(("significance_sigma", Stat::Float(e.significance)));
                     let mut scene = Scene::new(size, e.point, e.confidence);
+                    scene.lines = found
+                        .segments
+                        .iter()
+                        .zip(&found.roles)
+                        .map(|(g, &role)| SceneLine {
+                            a: g.a,
+                            b: g.b,
+                            role,
+                        })
+                        .collect();
                     scene.notes.push(format!(
                         "vanishing point estimated from {} of {} usable line segments ({} \
                          detected), RMS angle {:.2} deg",
@@ -473,6 +503,7 @@ impl Node for VanishingPoint {
                         ));
                     }
                     if e.confidence < CONFIDENT {
+                        scene.candidates = found.alternatives.iter().map(|a| a.point).collect();
                         scene.notes.push(low_confidence_note(e));
                         if !found.alternatives.is_empty() {
                             // In painting pixels, as `point` takes them.

@@ -209,13 +209,30 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     let ex = s.exclude_deg.to_radians().sin();
     segs.iter()
         .map(|g| Line::of(g, s.pixel))
-        .filter(|l| {
-            // |sin| of the angle to the x axis and to the y axis.
-            let near_h = l.dir[1].abs() < ex;
-            let near_v = l.dir[0].abs() < ex;
-            l.len >= s.min_length && !near_h && !near_v && l.len.is_finite()
+        .filter(|l| usable(l, s, ex))
+        .collect()
+}
+
+/// For each of `segs`: whether the search uses it (long enough, not within
+/// `exclude_deg` of horizontal or vertical) and whether it then supports `v`.
+pub fn line_roles(segs: &[LineSegment], s: &RobustSettings, v: [f64; 2]) -> Vec<(bool, bool)> {
+    let ex = s.exclude_deg.to_radians().sin();
+    let tol = s.inlier_deg.to_radians().sin();
+    segs.iter()
+        .map(|g| {
+            let l = Line::of(g, s.pixel);
+            let usable = usable(&l, s, ex);
+            (usable, usable && supports(&l, v, tol, s.min_gap))
         })
         .collect()
+}
+
+/// Whether the search uses `l` (`ex` the sine of `exclude_deg`).
+fn usable(l: &Line, s: &RobustSettings, ex: f64) -> bool {
+    // |sin| of the angle to the x axis and to the y axis.
+    let near_h = l.dir[1].abs() < ex;
+    let near_v = l.dir[0].abs() < ex;
+    l.len >= s.min_length && !near_h && !near_v && l.len.is_finite()
 }
 
 /// Whether `l` supports `v` at base tolerance `tol` (a sine) with V at

@@ -872,6 +872,19 @@ fn flagged_misses_list_the_right_point_among_the_candidates() {
                 .unwrap_or_else(|| panic!("{name}: no candidates in {:?}", s.notes));
             eprintln!("{name} at scale {scale}: {note}");
             let listed = listed_candidates(note);
+            // The scene carries them (for the overlay), and the lines with
+            // their roles: as many supporters as the estimate's inliers.
+            assert_eq!(s.candidates.len(), listed.len());
+            let supports = s
+                .lines
+                .iter()
+                .filter(|l| l.role == crate::scene::LineRole::Supports)
+                .count();
+            assert_eq!(
+                out.stats.get("inliers"),
+                Some(&Stat::Int(supports as i64)),
+                "{name}"
+            );
             assert!(
                 (2..=ALTERNATIVES).contains(&listed.len()),
                 "{name}: {listed:?}"
