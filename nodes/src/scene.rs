@@ -198,8 +198,8 @@ pub struct Scene {
     pub main_plane: Option<u32>,
     /// Remarks for the user (segments that need a class, ignored contacts…).
     pub notes: Vec<String>,
-    /// The line segments an automatic V was estimated from (empty for a
-    /// manual or drawn V).
+    /// The line segments an automatic V was estimated from, or the
+    /// orthogonals the user drew (as supporters; empty for a manual point).
     pub lines: Vec<SceneLine>,
     /// A flagged automatic V's next best distinct candidates, best first, in
     /// pixels at the evaluated scale.

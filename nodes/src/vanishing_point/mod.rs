@@ -442,6 +442,16 @@ impl Node for VanishingPoint {
             stats.push(("rms_miss_px", Stat::Float(rms)));
             stats.push(("max_miss_px", Stat::Float(max)));
             let mut scene = Scene::new(size, [v[0] * k, v[1] * k], 1.0);
+            // The drawn lines, at this scale, for the overlay.
+            scene.lines = params
+                .points("lines")?
+                .chunks_exact(2)
+                .map(|p| SceneLine {
+                    a: [p[0][0] * k, p[0][1] * k],
+                    b: [p[1][0] * k, p[1][1] * k],
+                    role: LineRole::Supports,
+                })
+                .collect();
             scene.notes.push(format!(
                 "vanishing point where {} drawn lines meet, at ({:.1}, {:.1}) painting px: they \
                  miss it by {rms:.1} px RMS, line {} most ({max:.1} px)",

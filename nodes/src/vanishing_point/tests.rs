@@ -132,6 +132,13 @@ fn drawn_lines_meet_at_v_at_any_scale_even_outside() {
         assert_eq!(s.confidence, 1.0);
         assert!(matches!(out.stats.get("max_miss_px"), Some(Stat::Float(m)) if *m < 1e-9));
         assert!(s.notes.iter().any(|n| n.contains("4 drawn lines meet")));
+        // The scene carries the drawn lines at this scale, for the overlay.
+        assert_eq!(s.lines.len(), 4);
+        let first = s.lines[0];
+        assert_eq!(first.role, crate::scene::LineRole::Supports);
+        assert!(
+            (first.a[0] - 40.0 * scale).abs() < 1e-9 && (first.a[1] - 180.0 * scale).abs() < 1e-9
+        );
     }
 }
 
