@@ -1,7 +1,8 @@
 //! The scene chain (vanishing_point → classify_planes → plane_tree →
 //! plane_gradients) on a synthetic room at 1 MP and 20 MP (5472×3648), from
 //! the lightness image and the labels; the automatic vanishing point
-//! included. Target: under 2 s at 20 MP.
+//! included. Target: under 2 s at 20 MP. Also each step alone at 20 MP, and
+//! the scene overlay (drawing and PNG).
 #![allow(missing_docs, clippy::unwrap_used)]
 
 mod common;
@@ -11,7 +12,8 @@ use rilievo_nodes::classify_planes::{ClassifyInput, classify_planes};
 use rilievo_nodes::lab_lightness::lab_lightness;
 use rilievo_nodes::plane_gradients::plane_gradients;
 use rilievo_nodes::plane_tree::{TreeInput, plane_tree};
-use rilievo_nodes::scene::{PlaneClass, Scene};
+use rilievo_nodes::scene::{PlaneClass, Scene, SceneLine};
+use rilievo_nodes::scene_overlay::{OverlayStyle, draw_overlay, encode_rgb8};
 use rilievo_nodes::value::{Labels, RgbImage, Segment};
 use rilievo_nodes::vanishing_point::{VpSettings, auto_vanishing_point};
 use rilievo_nodes::{CancelToken, EvalCtx, Limits, Raster};
@@ -110,6 +112,25 @@ fn bench_scene(c: &mut Criterion) {
     let scene = plane_tree(&scene, &i.labels, &TreeInput::default()).unwrap();
     g.bench_function("plane_gradients", |b| {
         b.iter(|| plane_gradients(&scene, &i.labels, 1.0).unwrap())
+    });
+    // The overlay of the finished scene with the estimate's lines, PNG included.
+    let mut scene = scene;
+    scene.lines = vp
+        .segments
+        .iter()
+        .zip(&vp.roles)
+        .map(|(g, &role)| SceneLine {
+            a: g.a,
+            b: g.b,
+            role,
+        })
+        .collect();
+    let style = OverlayStyle {
+        tint: 0.35,
+        lines: true,
+    };
+    g.bench_function("scene_overlay", |b| {
+        b.iter(|| encode_rgb8(&draw_overlay(&i.gray, &scene, Some(&i.labels), &style)).unwrap())
     });
     g.finish();
 }
