@@ -256,9 +256,9 @@ pub fn draw_overlay(
         }
     }
     let v = scene.vanishing_point;
-    let big = 4.0 * w.max(h) as f64;
-    cv.line([v[0] - big, v[1]], [v[0] + big, v[1]], unit, GUIDE);
-    cv.line([v[0], v[1] - big], [v[0], v[1] + big], unit, GUIDE);
+    let (wf, hf) = (w as f64, h as f64);
+    cv.line([-1.0, v[1]], [wf + 1.0, v[1]], unit, GUIDE);
+    cv.line([v[0], -1.0], [v[0], hf + 1.0], unit, GUIDE);
     for p in &scene.planes {
         for q in [p.contact, p.g0_point].into_iter().flatten() {
             cv.disc(q, 3.0 * unit, RING);

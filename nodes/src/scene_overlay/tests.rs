@@ -112,6 +112,11 @@ fn v_outside_the_picture_is_pointed_at_from_the_border() {
         &red[..red.len().min(10)]
     );
     assert_eq!(*img.at(300, 100), GUIDE, "the horizon still crosses");
+    // Far to the right at the picture's height: the horizon still crosses
+    // the whole picture.
+    scene.vanishing_point = [1e7, 150.0];
+    let img = draw_overlay(&gray, &scene, None, &style(false));
+    assert!((0..=350).step_by(50).all(|x| *img.at(x, 150) == GUIDE));
     // Far away, and above the picture: no panic, an arrow on the top border.
     scene.vanishing_point = [1e7, -4e7];
     let img = draw_overlay(&gray, &scene, None, &style(false));
