@@ -1,4 +1,5 @@
-//! The command line (SPEC §6): `run`, `validate`, `nodes`.
+//! The command line (SPEC §6): `run`, `validate`, `nodes`, and `pin`, which
+//! writes a full-resolution automatic vanishing point into the graph.
 //!
 //! Exit codes: 0 success; 1 the evaluation failed or outputs could not be
 //! written; 2 the command line or the graph is invalid. Errors go to stderr
@@ -18,6 +19,7 @@ use crate::engine::{Engine, EngineConfig, Event, Request};
 use crate::graph::{self, Graph, GraphError, params::from_cli_text, split_target};
 use crate::output::{Written, write_atomic, write_outputs};
 use crate::report;
+use rilievo_nodes::ParamValue;
 
 /// rilievo: turn the photograph of a painting into a tactile bas-relief.
 #[derive(Parser, Debug)]
@@ -40,6 +42,11 @@ enum Command {
         #[arg(long)]
         canonical: bool,
     },
+    /// Estimate a vanishing_point node's V at full resolution and write it
+    /// into the graph file as a manual point, so that every preview scale
+    /// uses the point the full run finds (the file is rewritten in canonical
+    /// form).
+    Pin(PinArgs),
     /// List the node kinds with their ports and parameters.
     Nodes {
         /// As Markdown tables (the README's node table).
@@ -82,6 +89,27 @@ struct RunArgs {
     /// Cache budget in MiB (default: a quarter of physical memory).
     #[arg(long, value_name = "MIB")]
     cache_mb: Option<usize>,
+    /// Largest image accepted, in megapixels.
+    #[arg(long, default_value_t = 200.0)]
+    max_megapixels: f64,
+}
+
+#[derive(clap::Args, Debug)]
+struct PinArgs {
+    /// The graph file (.ron).
+    graph: PathBuf,
+    /// The vanishing_point node to pin (default: the graph's only one).
+    #[arg(long)]
+    node: Option<String>,
+    /// Bind a graph input to a file: NAME=PATH (PATH relative to the current folder).
+    #[arg(long = "input", value_name = "NAME=PATH")]
+    inputs: Vec<String>,
+    /// Set a parameter for the estimate only: NODE.PARAM=VALUE (not written to the file).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    sets: Vec<String>,
+    /// Print the point without rewriting the file.
+    #[arg(long)]
+    dry_run: bool,
     /// Largest image accepted, in megapixels.
     #[arg(long, default_value_t = 200.0)]
     max_megapixels: f64,
@@ -163,6 +191,7 @@ fn check_out_dir(dir: &Path) -> Result<(), String> {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run_graph(args),
+        Command::Pin(args) => pin(args),
         Command::Validate { graph, canonical } => {
             let g = graph::file::load(&graph)?;
             if canonical {
@@ -453,4 +482,127 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
         }
     }
     result.map(|_| ())
+}
+
+/// The vanishing_point node `pin` works on: `wanted`, or the graph's only one.
+fn pin_node(g: &Graph, wanted: Option<&str>) -> Result<String, CliError> {
+    const KIND: &str = "vanishing_point";
+    if let Some(id) = wanted {
+        let inst = g.nodes.get(id).ok_or_else(|| {
+            CliError::usage(format!("--node {id}: there is no node `{id}` in the graph"))
+        })?;
+        if inst.kind != KIND {
+            return Err(CliError::usage(format!(
+                "--node {id}: node `{id}` is a `{}`; only {KIND} nodes can be pinned",
+                inst.kind
+            )));
+        }
+        return Ok(id.to_string());
+    }
+    let all: Vec<&String> = g
+        .nodes
+        .iter()
+        .filter(|(_, n)| n.kind == KIND)
+        .map(|(id, _)| id)
+        .collect();
+    match all.as_slice() {
+        [one] => Ok((*one).clone()),
+        [] => Err(CliError::usage(format!(
+            "the graph has no {KIND} node, so there is nothing to pin"
+        ))),
+        many => Err(CliError::usage(format!(
+            "the graph has {} {KIND} nodes ({}); choose one with --node",
+            many.len(),
+            many.iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))),
+    }
+}
+
+fn pin(args: PinArgs) -> Result<(), CliError> {
+    let original = graph::file::load(&args.graph)?;
+    let node = pin_node(&original, args.node.as_deref())?;
+    // The estimate runs with --set applied; the file gets only the pin.
+    let mut g = original.clone();
+    apply_sets(&mut g, &args.sets)?;
+    g.set_param(&node, "mode", ParamValue::Text("auto".into()))?;
+    g.validate()?;
+    let bindings = parse_bindings(&g, &args.inputs)?;
+    if args.max_megapixels.is_nan() || args.max_megapixels <= 0.0 {
+        return Err(CliError::usage("--max-megapixels must be positive"));
+    }
+    let mut config = EngineConfig::default();
+    config.limits.max_pixels = (args.max_megapixels * 1e6) as u64;
+    let engine = Engine::new(config);
+    let target = crate::graph::PortRef {
+        node: node.clone(),
+        port: "scene".into(),
+    };
+    let request = Request {
+        graph: &g,
+        targets: vec![target.clone()],
+        scale: 1.0,
+        bindings,
+        cancel: Default::default(),
+        events: None,
+    };
+    let eval = engine.evaluate(&request)?;
+    let Some(rilievo_nodes::Value::Scene(scene)) = eval.value(&g, &target) else {
+        let msgs: Vec<String> = eval
+            .errors()
+            .iter()
+            .map(|e| crate::graph::one_line(&e.to_string()).into_owned())
+            .collect();
+        return Err(CliError::failed(format!(
+            "{}
+nothing was pinned",
+            msgs.join("\n")
+        )));
+    };
+    if scene.confidence <= 0.0 {
+        // No estimate (the node falls back to the centre): nothing to pin.
+        let why = scene.notes.first().map_or("", String::as_str);
+        return Err(CliError::failed(format!(
+            "node `{node}`: {why}; nothing was pinned"
+        )));
+    }
+    // Points are in painting pixels: the graph's point frame when it has one.
+    let k = g
+        .point_frame
+        .map_or(1.0, |[fw, _]| scene.size.0 as f64 / fw);
+    let [x, y] = scene.vanishing_point.map(|c| (c / k * 10.0).round() / 10.0);
+    let flagged = scene.confidence < rilievo_nodes::vanishing_point::CONFIDENT;
+    let mut pinned = original;
+    pinned.set_param(&node, "mode", ParamValue::Text("manual".into()))?;
+    pinned.set_param(&node, "point", ParamValue::Point([x, y]))?;
+    println!(
+        "node `{node}`: V at ({x}, {y}) painting px, confidence {:.2}{}",
+        scene.confidence,
+        if flagged {
+            " (low: look at the scene's notes, or at a scene_overlay, before trusting it)"
+        } else {
+            ""
+        }
+    );
+    if flagged {
+        for n in scene
+            .notes
+            .iter()
+            .filter(|n| n.starts_with("low confidence") || n.starts_with("other candidates"))
+        {
+            println!("  {n}");
+        }
+    }
+    if args.dry_run {
+        return Ok(());
+    }
+    let text = graph::file::to_string(&pinned);
+    write_atomic(&args.graph, text.as_bytes()).map_err(CliError::failed)?;
+    println!(
+        "{}: `{node}` set to mode \"manual\" at that point (rewritten in canonical form)",
+        args.graph.display()
+    );
+    Ok(())
 }

@@ -672,3 +672,151 @@ fn a_point_frame_must_be_a_painting_size() {
         &["bad.ron:", "point_frame (-3, 1080)", "pixels from 1 to 1e6"],
     );
 }
+
+/// A graph estimating Tabitha's vanishing point and drawing it
+/// by an overlay; `vp` starts manual at a wrong point.
+fn vp_graph(dir: &Path, extra_vp: bool) -> PathBuf {
+    let painting = repo().join("assets/paintings/masolino_tabitha.jpeg");
+    let (second, link) = if extra_vp {
+        (
+            "\"vp2\": (kind: \"vanishing_point\"),",
+            "(\"lightness.l\", \"vp2.gray\"),",
+        )
+    } else {
+        ("", "")
+    };
+    write(
+        dir,
+        "vp.ron",
+        &format!(
+            r#"(
+    version: 1,
+    inputs: {{ "painting": "{}" }},
+    nodes: {{
+        "painting": (kind: "load_image", params: {{ "path": "painting" }}),
+        "lightness": (kind: "lab_lightness"),
+        "vp": (kind: "vanishing_point", params: {{ "mode": "manual", "point": (10.0, 10.0) }}),
+        {second}
+        "overlay": (kind: "scene_overlay"),
+    }},
+    links: [
+        ("painting.image", "lightness.rgb"),
+        ("lightness.l", "vp.gray"),
+        ("lightness.l", "overlay.gray"),
+        ("vp.scene", "overlay.scene"),
+        {link}
+    ],
+    outputs: {{ "scene.png": "overlay.file" }},
+)"#,
+            painting.display()
+        ),
+    )
+}
+
+/// `pin` estimates V at full resolution and writes it into the graph as a
+/// manual point (the full-resolution estimate of the fresco, within 1 % of
+/// the diagonal of the point the Tabitha graph pins by hand); `--dry-run`
+/// leaves the file alone; a preview of the pinned graph draws V at the
+/// point scaled; bad requests are one clear sentence and change nothing.
+#[test]
+fn pin_writes_the_full_resolution_estimate_into_the_graph() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = vp_graph(tmp.path(), false);
+    let before = std::fs::read_to_string(&g).unwrap();
+    let gs = g.to_str().unwrap();
+    let o = rilievo(tmp.path(), &["pin", gs, "--dry-run"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("node `vp`: V at ("), "{out}");
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), before);
+
+    let o = rilievo(tmp.path(), &["pin", gs]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let pinned = rilievo::graph::file::load(&g).unwrap();
+    let vp = &pinned.nodes["vp"].params;
+    assert_eq!(
+        vp.get("mode"),
+        Some(&rilievo_nodes::ParamValue::Text("manual".into()))
+    );
+    let Some(rilievo_nodes::ParamValue::Point([x, y])) = vp.get("point") else {
+        panic!("{vp:?}")
+    };
+    let diag = 2112f64.hypot(1080.0);
+    assert!(
+        (x - 1164.0).hypot(y - 437.0) < 0.01 * diag,
+        "pinned at ({x}, {y})"
+    );
+    // Everything else is as it was.
+    assert_eq!(pinned.nodes.len(), 4);
+    assert_eq!(pinned.links.len(), 4);
+
+    // A quarter-scale run draws V at the pinned point, scaled.
+    let out_dir = tmp.path().join("out");
+    let o = rilievo(
+        tmp.path(),
+        &[
+            "run",
+            gs,
+            "--scale",
+            "0.25",
+            "-q",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    let img = image::open(out_dir.join("scene.png")).unwrap().to_rgb8();
+    let (px, py) = ((x * 0.25) as u32, (y * 0.25) as u32);
+    assert_eq!(
+        img.get_pixel(px, py).0,
+        rilievo_nodes::scene_overlay::VP,
+        "at ({px}, {py})"
+    );
+
+    // Bad requests.
+    let after = std::fs::read_to_string(&g).unwrap();
+    fails(
+        tmp.path(),
+        &["pin", gs, "--node", "lightness"],
+        2,
+        &[
+            "node `lightness` is a `lab_lightness`",
+            "only vanishing_point",
+        ],
+    );
+    fails(
+        tmp.path(),
+        &["pin", gs, "--node", "nope"],
+        2,
+        &["no node `nope`"],
+    );
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), after);
+    // A featureless painting has no lines: an error, the file unchanged.
+    let flat = tmp.path().join("flat.png");
+    image::GrayImage::from_pixel(300, 200, image::Luma([128u8]))
+        .save(&flat)
+        .unwrap();
+    fails(
+        tmp.path(),
+        &[
+            "pin",
+            gs,
+            "--input",
+            &format!("painting={}", flat.display()),
+        ],
+        1,
+        &[
+            "no vanishing point could be estimated",
+            "nothing was pinned",
+        ],
+    );
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), after);
+    let two = vp_graph(tmp.path(), true);
+    let e = fails(
+        tmp.path(),
+        &["pin", two.to_str().unwrap()],
+        2,
+        &["choose one with --node"],
+    );
+    assert!(e.contains("vp, vp2"), "{e}");
+}
