@@ -508,8 +508,8 @@ impl Node for VanishingPoint {
                         scene.notes.push(format!(
                             "at this scale the lines were detected on a {here:.0} px (diagonal) \
                              copy, where the full resolution uses {full:.0} px: the full-resolution \
-                             estimate may differ; check V there, or set it with `mode` \
-                             \"manual\" or \"lines\" so that every scale uses the same point"
+                             estimate may differ; `rilievo pin` writes that estimate into the \
+                             graph as a manual point, so that every scale uses it"
                         ));
                     }
                     if e.confidence < CONFIDENT {
