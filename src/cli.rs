@@ -1,5 +1,6 @@
-//! The command line (SPEC §6): `run`, `validate`, `nodes`, and `pin`, which
-//! writes a full-resolution automatic vanishing point into the graph.
+//! The command line (SPEC §6): `run`, `ab` (two versions of a graph
+//! compared), `validate`, `nodes`, and `pin`, which writes a
+//! full-resolution automatic vanishing point into the graph.
 //!
 //! Exit codes: 0 success; 1 the evaluation failed or outputs could not be
 //! written; 2 the command line or the graph is invalid. Errors go to stderr
@@ -16,7 +17,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::engine::{Engine, EngineConfig, Event, Request};
-use crate::graph::{self, Graph, GraphError, params::from_cli_text, split_target};
+use crate::graph::{self, Graph, GraphError, PortRef, params::from_cli_text, split_target};
 use crate::output::{Written, write_atomic, write_outputs};
 use crate::report;
 use rilievo_nodes::ParamValue;
@@ -33,6 +34,9 @@ pub struct Cli {
 enum Command {
     /// Evaluate a graph and write its outputs.
     Run(RunArgs),
+    /// Compare two versions of a graph (variants and --set values) on one
+    /// height port: a sheet of both shaded and their difference, and metrics.
+    Ab(AbArgs),
     /// Check a graph file without evaluating it.
     Validate {
         /// The graph file (.ron).
@@ -92,6 +96,33 @@ struct RunArgs {
     /// Largest image accepted, in megapixels.
     #[arg(long, default_value_t = 200.0)]
     max_megapixels: f64,
+}
+
+#[derive(clap::Args, Debug)]
+struct AbArgs {
+    /// The graph file (.ron).
+    graph: PathBuf,
+    /// Version A: a variant name or NODE.PARAM=VALUE, repeatable (variants first, in order).
+    #[arg(long = "a", value_name = "VARIANT|NODE.PARAM=VALUE")]
+    a: Vec<String>,
+    /// Version B, like --a.
+    #[arg(long = "b", value_name = "VARIANT|NODE.PARAM=VALUE")]
+    b: Vec<String>,
+    /// The height port compared (default: the relief node's `height`).
+    #[arg(long, value_name = "NODE.PORT")]
+    port: Option<String>,
+    /// Bind a graph input to a file: NAME=PATH (PATH relative to the current folder).
+    #[arg(long = "input", value_name = "NAME=PATH")]
+    inputs: Vec<String>,
+    /// Preview scale in (0, 1].
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+    /// Output folder for ab.png and ab.json (default: out/<graph name>-ab).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -192,6 +223,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run_graph(args),
         Command::Pin(args) => pin(args),
+        Command::Ab(args) => ab(args),
         Command::Validate { graph, canonical } => {
             let g = graph::file::load(&graph)?;
             if canonical {
@@ -372,6 +404,34 @@ impl Progress {
     }
 }
 
+/// `out/<graph file stem><suffix>`, the default output folder.
+fn default_out(graph: &Path, suffix: &str) -> PathBuf {
+    let stem = graph
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("graph");
+    Path::new("out").join(format!("{stem}{suffix}"))
+}
+
+/// `--scale` must lie in (0, 1].
+fn check_scale(scale: f64) -> Result<(), CliError> {
+    if scale > 0.0 && scale <= 1.0 {
+        Ok(())
+    } else {
+        Err(CliError::usage(format!(
+            "--scale must be in (0, 1], got {scale}"
+        )))
+    }
+}
+
+/// The evaluation's node errors, one line each.
+fn error_lines(eval: &crate::engine::Evaluation) -> Vec<String> {
+    eval.errors()
+        .iter()
+        .map(|e| crate::graph::one_line(&e.to_string()).into_owned())
+        .collect()
+}
+
 fn run_graph(args: RunArgs) -> Result<(), CliError> {
     let mut g = graph::file::load(&args.graph)?;
     if let Some(v) = &args.variant {
@@ -380,12 +440,7 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     apply_sets(&mut g, &args.sets)?;
     g.validate()?;
     let bindings = parse_bindings(&g, &args.inputs)?;
-    if !(args.scale > 0.0 && args.scale <= 1.0) {
-        return Err(CliError::usage(format!(
-            "--scale must be in (0, 1], got {}",
-            args.scale
-        )));
-    }
+    check_scale(args.scale)?;
     if args.max_megapixels.is_nan() || args.max_megapixels <= 0.0 {
         return Err(CliError::usage("--max-megapixels must be positive"));
     }
@@ -395,14 +450,10 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
             args.graph.display()
         )));
     }
-    let out_dir = args.out.clone().unwrap_or_else(|| {
-        let stem = args
-            .graph
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("graph");
-        Path::new("out").join(stem)
-    });
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&args.graph, ""));
     // Before the evaluation, which may take minutes: a folder that cannot
     // hold the outputs is a usage error now, not a failure after the work.
     check_out_dir(&out_dir).map_err(CliError::usage)?;
@@ -439,11 +490,7 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     let result = if eval.ok() {
         write_outputs(&g, &eval, &out_dir).map_err(CliError::failed)
     } else {
-        let msgs: Vec<String> = eval
-            .errors()
-            .iter()
-            .map(|e| crate::graph::one_line(&e.to_string()).into_owned())
-            .collect();
+        let msgs = error_lines(&eval);
         Err(CliError::failed(if msgs.is_empty() {
             "the evaluation was cancelled".to_string()
         } else {
@@ -550,11 +597,7 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
     };
     let eval = engine.evaluate(&request)?;
     let Some(rilievo_nodes::Value::Scene(scene)) = eval.value(&g, &target) else {
-        let msgs: Vec<String> = eval
-            .errors()
-            .iter()
-            .map(|e| crate::graph::one_line(&e.to_string()).into_owned())
-            .collect();
+        let msgs = error_lines(&eval);
         return Err(CliError::failed(format!(
             "{}
 nothing was pinned",
@@ -604,5 +647,186 @@ nothing was pinned",
         "{}: `{node}` set to mode \"manual\" at that point (rewritten in canonical form)",
         args.graph.display()
     );
+    Ok(())
+}
+
+/// `g` with one A/B side applied: its variant names, then its sets.
+fn ab_side(g: &Graph, side: &[String], flag: &str) -> Result<Graph, CliError> {
+    let mut g = g.clone();
+    let (sets, variants): (Vec<String>, Vec<String>) =
+        side.iter().cloned().partition(|s| s.contains('='));
+    for v in &variants {
+        g.apply_variant(v)
+            .map_err(|e| CliError::usage(format!("{flag} {v}: {}", e.message)))?;
+    }
+    apply_sets(&mut g, &sets)?;
+    g.validate()?;
+    Ok(g)
+}
+
+/// The compared port: `--port`, or the graph's relief node's `height`
+/// (with its `pitch_mm`, for renders true to the object).
+fn ab_port(g: &Graph, port: Option<&str>) -> Result<(PortRef, Option<PortRef>), CliError> {
+    let pitch_of = |node: &str| {
+        g.def(node)
+            .filter(|d| d.outputs().iter().any(|p| p.name == "pitch_mm"))
+            .map(|_| PortRef {
+                node: node.to_string(),
+                port: "pitch_mm".into(),
+            })
+    };
+    if let Some(text) = port {
+        let p = PortRef::parse(text).ok_or_else(|| {
+            CliError::usage(format!("--port {text}: give NODE.PORT, e.g. relief.height"))
+        })?;
+        let def = g.def(&p.node).ok_or_else(|| {
+            CliError::usage(format!(
+                "--port {text}: there is no node `{}` in the graph",
+                p.node
+            ))
+        })?;
+        let spec = def
+            .outputs()
+            .iter()
+            .find(|o| o.name == p.port)
+            .ok_or_else(|| {
+                let names: Vec<&str> = def.outputs().iter().map(|o| o.name).collect();
+                CliError::usage(format!(
+                    "--port {text}: node `{}` has no output `{}` (outputs: {})",
+                    p.node,
+                    p.port,
+                    names.join(", ")
+                ))
+            })?;
+        if spec.ty != rilievo_nodes::PortType::Height {
+            return Err(CliError::usage(format!(
+                "--port {text}: is a {:?} output; ab compares Height outputs",
+                spec.ty
+            )));
+        }
+        let pitch = pitch_of(&p.node);
+        return Ok((p, pitch));
+    }
+    let relief: Vec<&String> = g
+        .nodes
+        .iter()
+        .filter(|(_, n)| n.kind == "relief")
+        .map(|(id, _)| id)
+        .collect();
+    match relief.as_slice() {
+        [one] => Ok((
+            PortRef {
+                node: (*one).clone(),
+                port: "height".into(),
+            },
+            pitch_of(one),
+        )),
+        _ => Err(CliError::usage(format!(
+            "the graph has {} relief nodes; choose the compared height with --port NODE.PORT",
+            relief.len()
+        ))),
+    }
+}
+
+fn ab(args: AbArgs) -> Result<(), CliError> {
+    let base = graph::file::load(&args.graph)?;
+    if args.a.is_empty() && args.b.is_empty() {
+        return Err(CliError::usage(
+            "give --a or --b (a variant name or NODE.PARAM=VALUE); the other side is the graph as saved",
+        ));
+    }
+    check_scale(args.scale)?;
+    let ga = ab_side(&base, &args.a, "--a")?;
+    let gb = ab_side(&base, &args.b, "--b")?;
+    let (port, pitch_port) = ab_port(&base, args.port.as_deref())?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&args.graph, "-ab"));
+    check_out_dir(&out_dir).map_err(CliError::usage)?;
+    let bindings = parse_bindings(&base, &args.inputs)?;
+    // One engine: B reuses what A computed and its changes do not reach.
+    let engine = Engine::new(EngineConfig::default());
+    let mut targets = vec![port.clone()];
+    targets.extend(pitch_port.clone());
+    let eval = |g: &Graph| -> Result<crate::engine::Evaluation, CliError> {
+        let request = Request {
+            graph: g,
+            targets: targets.clone(),
+            scale: args.scale,
+            bindings: bindings.clone(),
+            cancel: Default::default(),
+            events: None,
+        };
+        let e = engine.evaluate(&request)?;
+        if !e.ok() {
+            let msgs = error_lines(&e);
+            return Err(CliError::failed(format!(
+                "{}\nno comparison was written",
+                msgs.join("\n")
+            )));
+        }
+        Ok(e)
+    };
+    let (ea, eb) = (eval(&ga)?, eval(&gb)?);
+    let height = |e: &crate::engine::Evaluation, g: &Graph, side: &str| match e.value(g, &port) {
+        Some(rilievo_nodes::Value::Height(h)) => Ok(h.clone()),
+        _ => Err(CliError::failed(format!("{side}: `{port}` gave no height"))),
+    };
+    let (ha, hb) = (height(&ea, &ga, "A")?, height(&eb, &gb, "B")?);
+    if ha.size() != hb.size() {
+        return Err(CliError::failed(format!(
+            "A's `{port}` is {}x{} and B's is {}x{}: the difference needs one size (compare \
+             versions of the same relief size)",
+            ha.width(),
+            ha.height(),
+            hb.width(),
+            hb.height()
+        )));
+    }
+    let pitch = |e: &crate::engine::Evaluation, g: &Graph| {
+        pitch_port.as_ref().and_then(|p| match e.value(g, p) {
+            Some(rilievo_nodes::Value::Scalar(s)) if s.is_finite() && *s > 0.0 => Some(*s),
+            _ => None,
+        })
+    };
+    let (pa, pb) = (pitch(&ea, &ga), pitch(&eb, &gb));
+    let sheet = crate::ab::sheet(&ha, &hb, if pa == pb { pa } else { None });
+    let png = rilievo_nodes::scene_overlay::encode_rgb8(&sheet)
+        .map_err(|e| CliError::failed(e.to_string()))?;
+    let recomputed: Vec<&String> = eb
+        .order()
+        .iter()
+        .filter(|id| matches!(eb.nodes[*id].status, crate::engine::Status::Computed))
+        .collect();
+    let mut m = crate::ab::metrics(&ha, &hb);
+    m["graph"] = args.graph.display().to_string().into();
+    m["port"] = port.to_string().into();
+    m["scale"] = args.scale.into();
+    m["unit"] = if pa.is_some() { "mm" } else { "" }.into();
+    m["a"]["sides"] = serde_json::json!(args.a);
+    m["b"]["sides"] = serde_json::json!(args.b);
+    m["b"]["recomputed"] = serde_json::json!(recomputed);
+    m["a"]["ms"] = (ea.total.as_secs_f64() * 1e3).into();
+    m["b"]["ms"] = (eb.total.as_secs_f64() * 1e3).into();
+    let text = serde_json::to_string_pretty(&m).unwrap_or_default();
+    let (png_path, json_path) = (out_dir.join("ab.png"), out_dir.join("ab.json"));
+    write_atomic(&png_path, &png).map_err(CliError::failed)?;
+    write_atomic(&json_path, text.as_bytes()).map_err(CliError::failed)?;
+    if !args.quiet {
+        let d = &m["difference"];
+        println!(
+            "A/B on `{port}` ({}x{}): B − A max {:.4} {unit}, RMS {:.4}, {:.1} % of the samples \
+             changed; B recomputed {} node(s)",
+            ha.width(),
+            ha.height(),
+            d["max_abs"].as_f64().unwrap_or(0.0),
+            d["rms"].as_f64().unwrap_or(0.0),
+            100.0 * d["changed_fraction"].as_f64().unwrap_or(0.0),
+            recomputed.len(),
+            unit = if pa.is_some() { "mm" } else { "" },
+        );
+        println!("wrote {} and {}", png_path.display(), json_path.display());
+    }
     Ok(())
 }

@@ -820,3 +820,90 @@ fn pin_writes_the_full_resolution_estimate_into_the_graph() {
     );
     assert!(e.contains("vp, vp2"), "{e}");
 }
+
+/// `ab` evaluates two versions of the Tabitha graph with one engine: the
+/// sheet holds both renders and the difference, the metrics say how much
+/// changed, and B recomputes only the nodes its change reaches. The same
+/// version twice is identical and recomputes nothing; bad requests are one
+/// sentence and write nothing.
+#[test]
+fn ab_compares_two_versions_and_recomputes_only_what_changed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = repo().join("graphs/tabitha.ron").display().to_string();
+    let run = |extra: &[&str], dir: &str| {
+        let out = tmp.path().join(dir);
+        let out_s = out.to_str().unwrap().to_string();
+        let mut args = vec!["ab", &graph, "--scale", "0.1", "-q", "--out", &out_s];
+        args.extend_from_slice(extra);
+        let o = rilievo(tmp.path(), &args);
+        assert!(o.status.success(), "{}", text(&o).1);
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("ab.json")).unwrap()).unwrap();
+        let png = image::open(out.join("ab.png")).unwrap().to_rgb8();
+        (json, png)
+    };
+    let (m, png) = run(&["--a", "flat"], "flat");
+    assert_eq!(png.dimensions(), (3 * 181 + 16, 93));
+    assert_eq!(m["unit"], "mm");
+    assert_eq!(m["port"], "relief.height");
+    let d = &m["difference"];
+    assert_eq!(d["identical"], false);
+    assert!(d["max_abs"].as_f64().unwrap() > 1.0, "{d}");
+    let recomputed: Vec<&str> = m["b"]["recomputed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        recomputed,
+        ["blend", "relief"],
+        "only what the variant reaches"
+    );
+
+    let (m, _) = run(
+        &[
+            "--a",
+            "flat",
+            "--b",
+            "blend.detail=0",
+            "--b",
+            "blend.rough=0",
+        ],
+        "same",
+    );
+    assert_eq!(m["difference"]["identical"], true, "{m}");
+    assert_eq!(m["difference"]["rms"], 0.0);
+    assert_eq!(m["b"]["recomputed"].as_array().unwrap().len(), 0);
+
+    let none = tmp.path().join("none");
+    let n = none.to_str().unwrap();
+    fails(
+        tmp.path(),
+        &["ab", &graph, "--out", n],
+        2,
+        &["give --a or --b"],
+    );
+    fails(
+        tmp.path(),
+        &["ab", &graph, "--a", "nope", "--out", n],
+        2,
+        &["--a nope", "variant"],
+    );
+    fails(
+        tmp.path(),
+        &[
+            "ab",
+            &graph,
+            "--a",
+            "flat",
+            "--port",
+            "lightness.l",
+            "--out",
+            n,
+        ],
+        2,
+        &["--port lightness.l", "Height"],
+    );
+    assert!(!none.exists());
+}

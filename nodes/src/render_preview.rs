@@ -138,6 +138,23 @@ fn shadow_mask(h: &Raster<f32>, pitch: f64, dir: [f64; 2], slope: f64) -> Raster
     }
 }
 
+/// Heights without a pitch, scaled so that the highest point stands
+/// `depth_frac` of the width above the background (sample spacing 1).
+pub fn relative_heights(h: &Raster<f32>, depth_frac: f64) -> Raster<f32> {
+    let max = h
+        .data()
+        .iter()
+        .copied()
+        .filter(|z| z.is_finite())
+        .fold(0f32, f32::max);
+    let k = if max > 0.0 {
+        (depth_frac * h.width() as f64 / f64::from(max)) as f32
+    } else {
+        0.0
+    };
+    h.map(|&v| if v.is_finite() { v * k } else { 0.0 })
+}
+
 /// sRGB encoding of a linear value in [0, 1], to 8 bits.
 fn srgb8_exact(v: f32) -> u8 {
     let v = v.clamp(0.0, 1.0);
@@ -152,7 +169,7 @@ fn srgb8_exact(v: f32) -> u8 {
 /// The same as [`srgb8_exact`] without a `powf` per pixel: the code is the
 /// number of the 255 thresholds (the smallest linear value of each code
 /// from 1 to 255, found by bisection on the exact encoding) at or below `v`.
-fn srgb8(v: f32) -> u8 {
+pub fn srgb8(v: f32) -> u8 {
     static THRESHOLDS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
     let t = THRESHOLDS.get_or_init(|| {
         std::array::from_fn(|k| {
@@ -343,15 +360,11 @@ impl Node for RenderPreview {
                     message: format!("is {p}, expected a positive sample spacing in mm"),
                 });
             }
-            None => {
-                let max = clean.data().iter().copied().fold(0f32, f32::max);
-                let k = if max > 0.0 {
-                    (params.float("depth_frac")? * w as f64 / f64::from(max)) as f32
-                } else {
-                    0.0
-                };
-                (clean.map(|&v| v * k), 1.0, "relative heights".to_string())
-            }
+            None => (
+                relative_heights(&clean, params.float("depth_frac")?),
+                1.0,
+                "relative heights".to_string(),
+            ),
         };
         ctx.progress(0.2)?;
         let s = shade(&z, pitch, &light);
