@@ -424,6 +424,16 @@ fn check_scale(scale: f64) -> Result<(), CliError> {
     }
 }
 
+/// The engine's configuration with `--max-megapixels`, which must be positive.
+fn engine_config(max_megapixels: f64) -> Result<EngineConfig, CliError> {
+    if max_megapixels.is_nan() || max_megapixels <= 0.0 {
+        return Err(CliError::usage("--max-megapixels must be positive"));
+    }
+    let mut config = EngineConfig::default();
+    config.limits.max_pixels = (max_megapixels * 1e6) as u64;
+    Ok(config)
+}
+
 /// The evaluation's node errors, one line each.
 fn error_lines(eval: &crate::engine::Evaluation) -> Vec<String> {
     eval.errors()
@@ -441,9 +451,7 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     g.validate()?;
     let bindings = parse_bindings(&g, &args.inputs)?;
     check_scale(args.scale)?;
-    if args.max_megapixels.is_nan() || args.max_megapixels <= 0.0 {
-        return Err(CliError::usage("--max-megapixels must be positive"));
-    }
+    let mut config = engine_config(args.max_megapixels)?;
     if g.outputs.is_empty() {
         return Err(CliError::usage(format!(
             "{}: the graph declares no outputs, so there is nothing to write",
@@ -457,11 +465,9 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     // Before the evaluation, which may take minutes: a folder that cannot
     // hold the outputs is a usage error now, not a failure after the work.
     check_out_dir(&out_dir).map_err(CliError::usage)?;
-    let mut config = EngineConfig::default();
     if let Some(mb) = args.cache_mb {
         config.cache_budget = mb << 20;
     }
-    config.limits.max_pixels = (args.max_megapixels * 1e6) as u64;
     let engine = Engine::new(config);
     let progress = Progress::new(&g, args.quiet);
     let on_event = |e: &Event| progress.on(e);
@@ -531,6 +537,15 @@ fn run_graph(args: RunArgs) -> Result<(), CliError> {
     result.map(|_| ())
 }
 
+/// The ids of `g`'s nodes of `kind`, in id order.
+fn nodes_of_kind<'g>(g: &'g Graph, kind: &str) -> Vec<&'g String> {
+    g.nodes
+        .iter()
+        .filter(|(_, n)| n.kind == kind)
+        .map(|(id, _)| id)
+        .collect()
+}
+
 /// The vanishing_point node `pin` works on: `wanted`, or the graph's only one.
 fn pin_node(g: &Graph, wanted: Option<&str>) -> Result<String, CliError> {
     const KIND: &str = "vanishing_point";
@@ -546,13 +561,7 @@ fn pin_node(g: &Graph, wanted: Option<&str>) -> Result<String, CliError> {
         }
         return Ok(id.to_string());
     }
-    let all: Vec<&String> = g
-        .nodes
-        .iter()
-        .filter(|(_, n)| n.kind == KIND)
-        .map(|(id, _)| id)
-        .collect();
-    match all.as_slice() {
+    match nodes_of_kind(g, KIND).as_slice() {
         [one] => Ok((*one).clone()),
         [] => Err(CliError::usage(format!(
             "the graph has no {KIND} node, so there is nothing to pin"
@@ -577,12 +586,7 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
     g.set_param(&node, "mode", ParamValue::Text("auto".into()))?;
     g.validate()?;
     let bindings = parse_bindings(&g, &args.inputs)?;
-    if args.max_megapixels.is_nan() || args.max_megapixels <= 0.0 {
-        return Err(CliError::usage("--max-megapixels must be positive"));
-    }
-    let mut config = EngineConfig::default();
-    config.limits.max_pixels = (args.max_megapixels * 1e6) as u64;
-    let engine = Engine::new(config);
+    let engine = Engine::new(engine_config(args.max_megapixels)?);
     let target = crate::graph::PortRef {
         node: node.clone(),
         port: "scene".into(),
@@ -599,8 +603,7 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
     let Some(rilievo_nodes::Value::Scene(scene)) = eval.value(&g, &target) else {
         let msgs = error_lines(&eval);
         return Err(CliError::failed(format!(
-            "{}
-nothing was pinned",
+            "{}\nnothing was pinned",
             msgs.join("\n")
         )));
     };
@@ -707,12 +710,7 @@ fn ab_port(g: &Graph, port: Option<&str>) -> Result<(PortRef, Option<PortRef>), 
         let pitch = pitch_of(&p.node);
         return Ok((p, pitch));
     }
-    let relief: Vec<&String> = g
-        .nodes
-        .iter()
-        .filter(|(_, n)| n.kind == "relief")
-        .map(|(id, _)| id)
-        .collect();
+    let relief = nodes_of_kind(g, "relief");
     match relief.as_slice() {
         [one] => Ok((
             PortRef {

@@ -102,18 +102,9 @@ impl Canvas {
         }
     }
 
-    /// A disc of radius `r` at `p`.
+    /// A disc of radius `r` at `p`: the ring from 0 to `r`.
     fn disc(&mut self, p: [f64; 2], r: f64, c: Rgb8) {
-        let (x0, x1) = ((p[0] - r).floor() as i64, (p[0] + r).ceil() as i64);
-        let (y0, y1) = ((p[1] - r).floor() as i64, (p[1] + r).ceil() as i64);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
-                if dx * dx + dy * dy <= r * r {
-                    self.set(x, y, c);
-                }
-            }
-        }
+        self.ring(p, r / 2.0, r, c);
     }
 
     /// A ring of radius `r` and width `t` at `p`.

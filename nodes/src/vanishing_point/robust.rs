@@ -152,6 +152,15 @@ pub struct RobustSettings {
     pub pixel: f64,
 }
 
+impl RobustSettings {
+    /// Whether `v` is a finite point within `max_distance` of the centre.
+    fn within_reach(&self, v: [f64; 2]) -> bool {
+        v[0].is_finite()
+            && v[1].is_finite()
+            && (v[0] - self.centre[0]).hypot(v[1] - self.centre[1]) <= self.max_distance
+    }
+}
+
 /// Why no vanishing point could be found.
 #[derive(Clone, Debug, PartialEq)]
 pub enum VpFailure {
@@ -439,11 +448,6 @@ fn hypotheses(lines: &[Line], s: &RobustSettings) -> Vec<(usize, [f64; 2], f64)>
         let t = rng.next_f64() * acc;
         cumulative.partition_point(|&c| c <= t).min(lines.len() - 1)
     };
-    let near = |v: [f64; 2]| {
-        v[0].is_finite()
-            && v[1].is_finite()
-            && (v[0] - s.centre[0]).hypot(v[1] - s.centre[1]) <= s.max_distance
-    };
     let weight = |v: [f64; 2]| match s.bounds {
         Some([x0, y0, x1, y1]) if !(x0..=x1).contains(&v[0]) || !(y0..=y1).contains(&v[1]) => {
             OUTSIDE_WEIGHT
@@ -452,7 +456,7 @@ fn hypotheses(lines: &[Line], s: &RobustSettings) -> Vec<(usize, [f64; 2], f64)>
     };
     let mut out = Vec::new();
     let mut consider = |v: [f64; 2]| {
-        if near(v) {
+        if s.within_reach(v) {
             let n = out.len();
             out.push((n, v, score(lines, v, tol, gap) * weight(v)));
         }
@@ -485,18 +489,13 @@ fn hypotheses(lines: &[Line], s: &RobustSettings) -> Vec<(usize, [f64; 2], f64)>
 /// round (at most 10 rounds; stops where the inliers do not pin a point).
 fn refine(lines: &[Line], mut v: [f64; 2], s: &RobustSettings) -> [f64; 2] {
     let tol = s.inlier_deg.to_radians().sin();
-    let near = |v: [f64; 2]| {
-        v[0].is_finite()
-            && v[1].is_finite()
-            && (v[0] - s.centre[0]).hypot(v[1] - s.centre[1]) <= s.max_distance
-    };
     for _ in 0..10 {
         let inl: Vec<&Line> = lines
             .iter()
             .filter(|l| supports(l, v, tol, s.min_gap))
             .collect();
         match least_squares(&inl) {
-            Some(nv) if near(nv) => {
+            Some(nv) if s.within_reach(nv) => {
                 let moved = (nv[0] - v[0]).hypot(nv[1] - v[1]);
                 v = nv;
                 if moved < 1e-6 * s.max_distance {
