@@ -60,11 +60,12 @@ pub const MAX_DISTANCE_DIAGONALS: f64 = 3.0;
 pub const MIN_GAP_DIAGONALS: f64 = 0.01;
 
 /// Automatic estimates with a confidence below this are flagged in the
-/// scene's notes as unreliable. Measured on the paintings of the tests: every
-/// perspective painting whose estimate is right scores 0.58 or more, the
-/// portraits (Mona Lisa, Girl with a Pearl Earring, Lady with an Ermine) 0.28
-/// or less, and the two misses (the plain Perugino, Fra Angelico's
-/// Annunciation) 0.22 or less.
+/// scene's notes as unreliable. Measured on the paintings of the tests: the
+/// perspective paintings whose estimate is right score 0.70 or more, except
+/// the plain Perugino (0.17: its support is at chance level) and the *Pietà*
+/// (0.15: one-sided), which are right but flagged; the portraits (Mona Lisa,
+/// Girl with a Pearl Earring, Lady with an Ermine) 0.36 or less; the one
+/// miss (Fra Angelico's Annunciation) 0.13.
 pub const CONFIDENT: f64 = 0.45;
 
 /// A flagged estimate's note lists up to this many other candidate points,
@@ -167,6 +168,7 @@ pub fn auto_vanishing_point(
         bounds: Some([0.0, 0.0, w as f64, h as f64]),
         iterations: ITERATIONS,
         pixel: s.pixel,
+        context: !matches!(labels, Some((_, f)) if !f.is_empty()),
     };
     let mut found = robust_candidates(
         &kept,

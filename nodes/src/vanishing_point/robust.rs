@@ -26,7 +26,22 @@
 //! that a symmetric arcade seen from below — every orthogonal above V, in two
 //! narrow arms — lost to the figures' scattered edges (Perugino's *Pietà*);
 //! γ = 0.55 keeps every other test painting's estimate (see
-//! `docs/DECISIONS.md` for the sweep). Candidates outside `bounds` (the picture) count with
+//! `docs/DECISIONS.md` for the sweep).
+//!
+//! In the ranking each supporter counts with a **context weight**: the
+//! share of the length of the detected segments around it (midpoints within
+//! a radius r of [`CONTEXT_DIAGONALS`]) that lies within [`AXIS_DEG`] of
+//! horizontal or vertical, `(aligned + r/2) / (all + r)` (a prior of one
+//! radius of length at even odds, so that a segment with few neighbours is
+//! neither rewarded nor punished for them), but at least [`CONTEXT_FLOOR`]. The orthogonals of a one-point
+//! perspective belong to rectilinear things — pavements, walls, buildings,
+//! furniture — whose other edges are the picture's horizontals and
+//! verticals; the pencils of edges that converge by accident in the figures
+//! (folds, feathers, hair, the streaks of a sky) have few such neighbours.
+//! The weight only orders the hypotheses: the refinement and the
+//! confidence use the plain lengths, so the confidence means what it meant
+//! without it. Where the user has chosen the lines (`lines_in`), the
+//! choice takes the place of the weight ([`RobustSettings::context`] off). Candidates outside `bounds` (the picture) count with
 //! [`OUTSIDE_WEIGHT`] of their score: V may lie outside, but a painting's
 //! clutter converges by chance far more often on the large area around the
 //! picture than on the picture itself.
@@ -81,6 +96,14 @@ pub const OUTSIDE_WEIGHT: f64 = 0.5;
 pub const STRENGTH_DIAGONALS: f64 = 0.25;
 /// The spread at and above which the confidence is the strength alone.
 pub const FULL_SPREAD: f64 = 0.5;
+/// Radius of the neighbourhood of a segment's context weight, in image
+/// diagonals (see the module doc).
+pub const CONTEXT_DIAGONALS: f64 = 0.08;
+/// A detected segment within this many degrees of horizontal or vertical is
+/// rectilinear context.
+pub const AXIS_DEG: f64 = 2.0;
+/// The smallest context weight.
+pub const CONTEXT_FLOOR: f64 = 0.1;
 
 /// How the estimate was obtained.
 #[derive(Clone, Debug, PartialEq)]
@@ -150,6 +173,9 @@ pub struct RobustSettings {
     /// A segment's direction is known to about this length (in the
     /// segments' units) over its length: its smallest inlier tolerance.
     pub pixel: f64,
+    /// Whether the ranking weighs each segment by its context (see the
+    /// module doc); off where the user chose the lines (`lines_in`).
+    pub context: bool,
 }
 
 impl RobustSettings {
@@ -196,6 +222,8 @@ struct Line {
     /// The smallest inlier tolerance (a sine): [`RobustSettings::pixel`]
     /// over the length.
     floor: f64,
+    /// The context weight in the ranking (see the module doc).
+    weight: f64,
 }
 
 impl Line {
@@ -210,16 +238,66 @@ impl Line {
             normal: [-dir[1], dir[0]],
             len,
             floor: pixel / len,
+            weight: 1.0,
         }
     }
 }
 
+/// The usable lines of `segs`, each with its context weight.
 fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     let ex = s.exclude_deg.to_radians().sin();
-    segs.iter()
+    let all: Vec<Line> = segs
+        .iter()
         .map(|g| Line::of(g, s.pixel))
-        .filter(|l| usable(l, s, ex))
-        .collect()
+        .filter(|l| l.len.is_finite() && l.mid.iter().all(|c| c.is_finite()))
+        .collect();
+    let mut lines: Vec<Line> = all.iter().copied().filter(|l| usable(l, s, ex)).collect();
+    let r = CONTEXT_DIAGONALS * s.diagonal;
+    if !s.context || r.is_nan() || r <= 0.0 || lines.is_empty() {
+        return lines;
+    }
+    let axis = AXIS_DEG.to_radians().sin();
+    // Midpoints bucketed in cells of side r: a neighbour lies in one of the
+    // 3×3 cells around a line's own. Cells are visited in a fixed order, so
+    // the sums are the same on every run.
+    let (x0, y0) = all
+        .iter()
+        .fold((f64::INFINITY, f64::INFINITY), |(x, y), l| {
+            (x.min(l.mid[0]), y.min(l.mid[1]))
+        });
+    let cell = |p: [f64; 2]| {
+        (
+            ((p[0] - x0) / r).floor().max(0.0) as usize,
+            ((p[1] - y0) / r).floor().max(0.0) as usize,
+        )
+    };
+    let mut grid: std::collections::BTreeMap<(usize, usize), Vec<usize>> = Default::default();
+    for (i, l) in all.iter().enumerate() {
+        grid.entry(cell(l.mid)).or_default().push(i);
+    }
+    for l in &mut lines {
+        let (cx, cy) = cell(l.mid);
+        let (mut aligned, mut total) = (0.0, 0.0);
+        for gy in cy.saturating_sub(1)..=cy + 1 {
+            for gx in cx.saturating_sub(1)..=cx + 1 {
+                for &j in grid.get(&(gx, gy)).map_or(&[][..], |v| &v[..]) {
+                    let o = &all[j];
+                    let d = (o.mid[0] - l.mid[0]).hypot(o.mid[1] - l.mid[1]);
+                    if d < r && d > 0.0 {
+                        total += o.len;
+                        if o.dir[1].abs() < axis || o.dir[0].abs() < axis {
+                            aligned += o.len;
+                        }
+                    }
+                }
+            }
+        }
+        // A prior of one radius of length at even odds: a segment with few
+        // neighbours is neither rewarded nor punished for them.
+        let share = (aligned + 0.5 * r) / (total + r);
+        l.weight = share.max(CONTEXT_FLOOR);
+    }
+    lines
 }
 
 /// For each of `segs`: whether the search uses it (long enough, not within
@@ -285,11 +363,12 @@ fn sector(l: &Line, v: [f64; 2]) -> usize {
 }
 
 /// `(Σ_k S_k^γ)^(1/γ) / SECTORS^(1/γ − 1)` over the inliers of `v` (see the
-/// module doc).
-fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64) -> f64 {
+/// module doc), each inlier's length times its context weight when
+/// `weighted` (the ranking), else plain (the confidence).
+fn score(lines: &[Line], v: [f64; 2], tol: f64, gap: f64, weighted: bool) -> f64 {
     let mut acc = [0f64; SECTORS];
     for l in lines.iter().filter(|l| supports(l, v, tol, gap)) {
-        acc[sector(l, v)] += l.len;
+        acc[sector(l, v)] += if weighted { l.len * l.weight } else { l.len };
     }
     let r: f64 = acc.iter().map(|a| a.powf(EVENNESS)).sum();
     r.powf(1.0 / EVENNESS) / (SECTORS as f64).powf(1.0 / EVENNESS - 1.0)
@@ -458,7 +537,7 @@ fn hypotheses(lines: &[Line], s: &RobustSettings) -> Vec<(usize, [f64; 2], f64)>
     let mut consider = |v: [f64; 2]| {
         if s.within_reach(v) {
             let n = out.len();
-            out.push((n, v, score(lines, v, tol, gap) * weight(v)));
+            out.push((n, v, score(lines, v, tol, gap, true) * weight(v)));
         }
     };
     let pairs = lines.len() * (lines.len() - 1) / 2;
@@ -531,7 +610,7 @@ fn measure(lines: &[Line], v: [f64; 2], s: &RobustSettings, pairs: usize) -> VpE
     } else {
         0.0
     };
-    let support = score(lines, v, tol, gap) / s.diagonal.max(1e-9);
+    let support = score(lines, v, tol, gap, false) / s.diagonal.max(1e-9);
     let sigmas = significance(lines, v, inlier_len, tol, gap, s.exclude_deg.to_radians());
     let chance_max = (2.0 * (pairs.min(s.iterations).max(2) as f64).ln()).sqrt();
     let mut e = VpEstimate {
@@ -570,6 +649,7 @@ mod tests {
             bounds: None,
             iterations: 500,
             pixel: 1.0,
+            context: true,
         }
     }
 
@@ -713,6 +793,48 @@ mod tests {
             }
         }
         assert_eq!(robust_candidates(&segs, &s, 1, 50.0).unwrap().len(), 1);
+    }
+
+    /// Two pencils of rays: one among horizontal and vertical edges (a
+    /// room's), the other a denser fan of longer rays with nothing else
+    /// around them (a fold's).
+    /// By length the fan wins; weighted by their context the room's rays
+    /// do, and the estimate's measures are those of the plain lengths.
+    #[test]
+    fn the_ranking_prefers_rays_among_horizontals_and_verticals() {
+        let (room, fan) = ([300.0, 250.0], [800.0, 450.0]);
+        let angles = [30.0, 75.0, 120.0, 165.0, 210.0, 255.0, 300.0, 345.0];
+        let mut segs: Vec<LineSegment> =
+            angles.iter().map(|&d| ray(room, d, 40.0, 200.0)).collect();
+        // A horizontal and a vertical edge beside each of the room's rays.
+        let edge = |a: [f64; 2], b: [f64; 2]| LineSegment { a, b, width: 2.0 };
+        for &d in &angles {
+            let (c, s) = (f64::cos(d * 0.017_453_3), f64::sin(d * 0.017_453_3));
+            let m = [room[0] + 120.0 * c + 20.0, room[1] + 120.0 * s + 20.0];
+            segs.push(edge([m[0] - 40.0, m[1]], [m[0] + 40.0, m[1]]));
+            segs.push(edge([m[0], m[1] - 40.0], [m[0], m[1] + 40.0]));
+        }
+        // The fan: a dozen rays, close together, twice the room's length.
+        segs.extend((0..12).map(|k| ray(fan, 5.0 + 30.0 * k as f64, 40.0, 253.0)));
+        let near = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]) < 1.0;
+        let plain = RobustSettings {
+            context: false,
+            ..settings()
+        };
+        let by_length = robust_vanishing_point(&segs, &plain).unwrap();
+        assert!(near(by_length.point, fan), "{by_length:?}");
+        let e = robust_vanishing_point(&segs, &settings()).unwrap();
+        assert!(near(e.point, room), "{e:?}");
+        // The plain measures at the room's point: the same with and without
+        // the context.
+        let c = robust_candidates(&segs, &plain, 2, 50.0).unwrap();
+        let at_room = c.iter().find(|c| near(c.point, room)).unwrap();
+        assert_eq!(at_room.confidence, e.confidence);
+        assert_eq!(at_room.support, e.support);
+        assert!(
+            at_room.support < by_length.support,
+            "{at_room:?} {by_length:?}"
+        );
     }
 
     #[test]

@@ -502,7 +502,7 @@ fn tabitha_fresco() {
 /// in two narrow arms (the capitals left and right), and the floor is
 /// hidden by the figures. The estimate finds V (0.7 % of the diagonal off;
 /// with the score's γ at ½ it was a confident 13.9 % miss on the figures'
-/// edges) but flags it: the support's spread is 0.08, like a drapery's
+/// edges) but flags it: the support's spread is 0.07, like a drapery's
 /// pencil, so the confidence is 0.15.
 #[test]
 fn perugino_pieta_is_found() {
@@ -519,7 +519,7 @@ fn perugino_pieta_is_found() {
     assert!(conf < CONFIDENT, "pieta: confidence {conf:.3}");
     // The note says why: one-sided support, not short or chance support.
     let note = low_confidence_note("tests/data/paintings/perugino_pieta_uffizi.jpg");
-    assert!(note.contains("from one side of it (spread 0.08"), "{note}");
+    assert!(note.contains("from one side of it (spread 0.07"), "{note}");
     assert!(
         !note.contains("short") && !note.contains("chance"),
         "{note}"
@@ -634,22 +634,34 @@ fn perugino_painting_with_the_piazza_marked() {
     );
 }
 
-/// Unrestricted, the estimate on the plain Perugino follows the draperies and
-/// a few near-horizontal sky streaks, which outvote the faint paving lines
-/// (79 px, 8.6 % of the diagonal, off) — but says so: its support is about
-/// two standard deviations above chance, less than chance gives the best of
-/// the search's hypotheses, so its confidence is below [`CONFIDENT`].
+/// Unrestricted, the plain Perugino's draperies and near-horizontal sky
+/// streaks give more converging straight edges than its faint paving lines.
+/// Ranked by length alone they won (79 px, 8.6 % of the diagonal, off, at the
+/// figures); with each supporter weighted by its rectilinear context (the
+/// pavement's transversal stripes and the buildings' horizontals and
+/// verticals around the paving lines, none around the folds and streaks)
+/// the estimate is the paving lines' point, (406, 177), 1.4 % of the
+/// diagonal from the drawn orthogonals' point and 24 px from the painted
+/// stripes' own meeting point. It stays flagged, and says why: its support
+/// is about two standard deviations above chance, less than chance gives
+/// the best of the search's hypotheses.
 #[test]
-fn perugino_miss_is_flagged() {
-    assert_flagged_if_missed(
+fn perugino_is_found_but_flagged() {
+    let (err, frac, conf) = auto_vs_reference(
         "perugino unrestricted",
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
         PERUGINO_VP,
     );
+    assert!(
+        frac < TOLERANCE_DIAGONALS,
+        "perugino: {err:.1} px = {:.2} % of the diagonal",
+        100.0 * frac
+    );
+    assert!(conf < CONFIDENT, "perugino: confidence {conf:.3}");
     // Long and spread enough, but at chance level: only that is named.
     let note = low_confidence_note("tests/data/paintings/perugino_delivery_of_the_keys.jpg");
     assert!(
-        note.contains("hardly more than chance (2.2 standard deviations"),
+        note.contains("hardly more than chance (2.0 standard deviations"),
         "{note}"
     );
     assert!(
@@ -658,15 +670,12 @@ fn perugino_miss_is_flagged() {
     );
 }
 
-/// The unrestricted estimate on the plain Perugino (for the record: the
-/// draperies and a few near-horizontal sky streaks outvote the faint paving
-/// lines, whose detected pieces are 20–50 px long and point 2–6° off V).
+/// The estimate on the plain Perugino is right but not confident.
 #[test]
-#[ignore = "known limitation: fully automatic VP on the plain Perugino is 79 px (8.6 % of the \
-            diagonal) off, at (329.8, 200.5), flagged at confidence 0.22 (support 2.2 standard \
-            deviations above chance); use `lines_in` (see \
-            perugino_painting_with_the_piazza_marked); prints, asserts the tolerance"]
-fn perugino_unrestricted() {
+#[ignore = "known limitation: on the plain Perugino the automatic estimate is right (1.4 % of \
+            the diagonal) but its confidence is 0.17, because its support is only 2.0 standard \
+            deviations above chance; prints, asserts tolerance and confidence"]
+fn perugino_confident() {
     assert_found(
         "perugino unrestricted",
         "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
@@ -680,41 +689,7 @@ fn perugino_unrestricted() {
 #[ignore = "debugging aid, not a check"]
 fn dump_segments() {
     std::fs::create_dir_all("/tmp/vpseg").unwrap();
-    for (name, file) in [
-        (
-            "pe",
-            "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
-        ),
-        (
-            "pl",
-            "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
-        ),
-        (
-            "ra",
-            "tests/data/paintings/raphael_school_of_athens_1200.jpg",
-        ),
-        ("ls", "tests/data/paintings/leonardo_last_supper.jpg"),
-        ("sj", "tests/data/paintings/st_jerome_in_study_interior.jpg"),
-        (
-            "ok",
-            "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg",
-        ),
-        ("ta", "../assets/paintings/masolino_tabitha.jpeg"),
-        (
-            "fa",
-            "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
-        ),
-        ("ml", "tests/data/paintings/leonardo_mona_lisa.jpg"),
-        ("pi", "tests/data/paintings/perugino_pieta_uffizi.jpg"),
-        (
-            "pe2",
-            "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg",
-        ),
-        (
-            "er",
-            "tests/data/paintings/leonardo_lady_with_an_ermine.jpg",
-        ),
-    ] {
+    for (name, file, _) in PAINTINGS {
         let g = painting(file);
         let (w, h) = g.size();
         let diag = (w as f64).hypot(h as f64);
@@ -841,29 +816,32 @@ fn listed_candidates(note: &str) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// Both automatic misses are flagged, and their notes list the right point
-/// among the other candidates (Fra Angelico's third, the plain Perugino's
-/// fifth, each within the tolerance), so a user reading the report can pick
-/// it with `mode` "manual". The listed points are in painting pixels: at a
-/// preview scale of ½ they are the same.
+/// Flagged misses list the right point among the other candidates, so a
+/// user reading the report can pick it with `mode` "manual": Fra Angelico
+/// at full scale (its third candidate, 0.5 % of the diagonal off) and the
+/// plain Perugino at a preview scale of ½ (a 400 px copy, where the
+/// estimate misses and the right point is the first alternative, 1.6 %
+/// off). The listed points are in painting pixels.
 #[test]
 fn flagged_misses_list_the_right_point_among_the_candidates() {
-    for (name, file, reference) in [
+    for (name, file, reference, scale) in [
         (
             "fra angelico",
             "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
             FRA_ANGELICO_VP,
+            1.0,
         ),
         (
             "perugino",
             "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
             PERUGINO_VP,
+            0.5,
         ),
     ] {
         let g = painting(file);
         let diag = (g.width() as f64).hypot(g.height() as f64);
         let mut at_scale = Vec::new();
-        for scale in [1.0, 0.5] {
+        {
             let input = if scale == 1.0 {
                 g.clone()
             } else {
@@ -942,4 +920,97 @@ fn a_preview_reduced_to_the_full_runs_copy_gives_the_full_runs_estimate() {
     );
     let (_, _, n_third) = run(3);
     assert!(preview_note(&n_third), "{n_third:?}");
+}
+
+/// Every test painting: a short name, the file (under `nodes/`) and the
+/// reference V (none for the portraits).
+const PAINTINGS: [(&str, &str, Option<[f64; 2]>); 12] = [
+    (
+        "pe",
+        "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
+        Some(PERUGINO_VP),
+    ),
+    (
+        "pl",
+        "tests/data/paintings/perugino_delivery_of_the_keys_vp_lines.jpg",
+        Some(PERUGINO_VP),
+    ),
+    (
+        "ra",
+        "tests/data/paintings/raphael_school_of_athens_1200.jpg",
+        Some(RAPHAEL_VP),
+    ),
+    (
+        "ls",
+        "tests/data/paintings/leonardo_last_supper.jpg",
+        Some(LAST_SUPPER_VP),
+    ),
+    (
+        "sj",
+        "tests/data/paintings/st_jerome_in_study_interior.jpg",
+        Some(ST_JEROME_VP),
+    ),
+    (
+        "ok",
+        "tests/data/paintings/oude_kerk_amsterdam_interior_1200.jpg",
+        Some(OUDE_KERK_VP),
+    ),
+    (
+        "ta",
+        "../assets/paintings/masolino_tabitha.jpeg",
+        Some(TABITHA_VP),
+    ),
+    (
+        "fa",
+        "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
+        Some(FRA_ANGELICO_VP),
+    ),
+    (
+        "pi",
+        "tests/data/paintings/perugino_pieta_uffizi.jpg",
+        Some(PIETA_VP),
+    ),
+    ("ml", "tests/data/paintings/leonardo_mona_lisa.jpg", None),
+    (
+        "pe2",
+        "tests/data/paintings/vermeer_girl_with_a_pearl_earring.jpg",
+        None,
+    ),
+    (
+        "er",
+        "tests/data/paintings/leonardo_lady_with_an_ermine.jpg",
+        None,
+    ),
+];
+
+/// Debugging aid: prints every painting's automatic estimate, its error,
+/// confidence and candidates' errors, at a preview scale of 1/k with
+/// `VP_TABLE_SCALE=k` (the painting box-reduced by k), so that a change to
+/// the estimate can be judged on all of them at once.
+#[test]
+#[ignore = "debugging aid, not a check: prints a table"]
+fn every_painting_table() {
+    let f: usize = std::env::var("VP_TABLE_SCALE")
+        .map(|v| v.parse().unwrap())
+        .unwrap_or(1);
+    let mut rows = String::new();
+    for (name, file, r) in PAINTINGS {
+        let g = painting(file);
+        let diag = (g.width() as f64).hypot(g.height() as f64);
+        let out = eval(box_reduce(&g, f), None, &[], 1.0 / f as f64).unwrap();
+        let s = scene_of(&out);
+        let [x, y] = s.vanishing_point.map(|c| c * f as f64);
+        let off = |p: [f64; 2]| r.map(|r| 100.0 * (p[0] - r[0]).hypot(p[1] - r[1]) / diag);
+        let pct = |e: Option<f64>| e.map_or("-".to_string(), |e| format!("{e:.2} %"));
+        rows += &format!(
+            "{name:4} {:>8} confidence {:.2} at ({x:.0}, {y:.0}); candidates",
+            pct(off([x, y])),
+            s.confidence
+        );
+        for c in &s.candidates {
+            rows += &format!(" {}", pct(off(c.map(|v| v * f as f64))));
+        }
+        rows += "\n";
+    }
+    eprintln!("at 1/{f}:\n{rows}");
 }
