@@ -141,6 +141,10 @@ struct PinArgs {
     /// Print the point without rewriting the file.
     #[arg(long)]
     dry_run: bool,
+    /// Pin the N-th of the other candidates a flagged estimate lists (1 is
+    /// the first listed) instead of the estimate itself.
+    #[arg(long, value_name = "N")]
+    candidate: Option<usize>,
     /// Largest image accepted, in megapixels.
     #[arg(long, default_value_t = 200.0)]
     max_megapixels: f64,
@@ -618,20 +622,52 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
     let k = g
         .point_frame
         .map_or(1.0, |[fw, _]| scene.size.0 as f64 / fw);
-    let [x, y] = scene.vanishing_point.map(|c| (c / k * 10.0).round() / 10.0);
     let flagged = scene.confidence < rilievo_nodes::vanishing_point::CONFIDENT;
+    let chosen = match args.candidate {
+        None => scene.vanishing_point,
+        Some(n) => {
+            let listed = scene.candidates.len();
+            if n == 0 || n > listed {
+                let what = if listed == 0 {
+                    format!(
+                        "the estimate (confidence {:.2}) lists no other candidates; it lists \
+                         them only when its confidence is below {}",
+                        scene.confidence,
+                        rilievo_nodes::vanishing_point::CONFIDENT
+                    )
+                } else {
+                    format!("the estimate lists candidates 1 to {listed}")
+                };
+                return Err(CliError::usage(format!(
+                    "--candidate {n}: {what}; nothing was pinned"
+                )));
+            }
+            scene.candidates[n - 1]
+        }
+    };
+    let [x, y] = chosen.map(|c| (c / k * 10.0).round() / 10.0);
     let mut pinned = original;
     pinned.set_param(&node, "mode", ParamValue::Text("manual".into()))?;
     pinned.set_param(&node, "point", ParamValue::Point([x, y]))?;
-    println!(
-        "node `{node}`: V at ({x}, {y}) painting px, confidence {:.2}{}",
-        scene.confidence,
-        if flagged {
-            " (low: look at the scene's notes, or at a scene_overlay, before trusting it)"
-        } else {
-            ""
-        }
-    );
+    if let Some(n) = args.candidate {
+        println!(
+            "node `{node}`: candidate {n} at ({x}, {y}) painting px (the estimate, at confidence \
+             {:.2}, is at ({}, {}))",
+            scene.confidence,
+            (scene.vanishing_point[0] / k * 10.0).round() / 10.0,
+            (scene.vanishing_point[1] / k * 10.0).round() / 10.0,
+        );
+    } else {
+        println!(
+            "node `{node}`: V at ({x}, {y}) painting px, confidence {:.2}{}",
+            scene.confidence,
+            if flagged {
+                " (low: look at the scene's notes, or at a scene_overlay, before trusting it)"
+            } else {
+                ""
+            }
+        );
+    }
     if flagged {
         for n in scene
             .notes

@@ -821,6 +821,61 @@ fn pin_writes_the_full_resolution_estimate_into_the_graph() {
     assert!(e.contains("vp, vp2"), "{e}");
 }
 
+/// `pin --candidate N` pins one of the other candidates a flagged estimate
+/// lists: on Fra Angelico's Annunciation, where the estimate misses (the
+/// angel's wing) and the second listed candidate is the window of the
+/// loggia. A confident estimate lists none, so there is nothing to choose;
+/// either way a bad N changes nothing.
+#[test]
+fn pin_a_listed_candidate() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = vp_graph(tmp.path(), false);
+    let gs = g.to_str().unwrap();
+    let fa = repo().join("nodes/tests/data/paintings/fra_angelico_annunciation_san_marco.jpg");
+    let input = format!("painting={}", fa.display());
+    let before = std::fs::read_to_string(&g).unwrap();
+    // The graph as saved is the fresco's: a confident estimate, no candidates.
+    fails(
+        tmp.path(),
+        &["pin", gs, "--candidate", "1"],
+        2,
+        &[
+            "--candidate 1: the estimate",
+            "lists no other candidates",
+            "nothing was pinned",
+        ],
+    );
+    fails(
+        tmp.path(),
+        &["pin", gs, "--input", &input, "--candidate", "9"],
+        2,
+        &[
+            "--candidate 9: the estimate lists candidates 1 to 5",
+            "nothing was pinned",
+        ],
+    );
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), before);
+    let o = rilievo(
+        tmp.path(),
+        &["pin", gs, "--input", &input, "--candidate", "2"],
+    );
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("node `vp`: candidate 2 at ("), "{out}");
+    assert!(out.contains("other candidates"), "{out}");
+    let pinned = rilievo::graph::file::load(&g).unwrap();
+    let Some(rilievo_nodes::ParamValue::Point([x, y])) = pinned.nodes["vp"].params.get("point")
+    else {
+        panic!("{:?}", pinned.nodes["vp"].params)
+    };
+    // The reference of the painting tests, (965.3, 373.8), within 2 % of the diagonal.
+    let diag = 1568f64.hypot(1138.0);
+    assert!(
+        (x - 965.3).hypot(y - 373.8) < 0.02 * diag,
+        "pinned at ({x}, {y})"
+    );
+}
+
 /// `ab` evaluates two versions of the Tabitha graph with one engine: the
 /// sheet holds both renders and the difference, the metrics say how much
 /// changed, and B recomputes only the nodes its change reaches. The same
