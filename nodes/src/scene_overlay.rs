@@ -14,7 +14,8 @@
 //!   `lines_in`) dark gray;
 //! * the horizon and the vertical line through V in yellow, and V itself as a
 //!   ringed cross (on the border, pointing at it, when V lies outside);
-//! * a flagged estimate's other candidates as magenta rings, and each
+//! * a flagged estimate's other candidates as magenta rings, each numbered
+//!   as the notes list them (the N of `rilievo pin --candidate N`), and each
 //!   plane's contact point and G₀ point as a ringed dot.
 //!
 //! Marks are sized from the image diagonal, so a preview and a full run look
@@ -145,6 +146,52 @@ impl Canvas {
     }
 }
 
+/// Digits 0–9 as 3×5 bitmaps, a row per entry (top first), the high bit of
+/// three on the left.
+const DIGITS: [[u8; 5]; 10] = [
+    [0b111, 0b101, 0b101, 0b101, 0b111],
+    [0b010, 0b110, 0b010, 0b010, 0b111],
+    [0b111, 0b001, 0b111, 0b100, 0b111],
+    [0b111, 0b001, 0b111, 0b001, 0b111],
+    [0b101, 0b101, 0b111, 0b001, 0b001],
+    [0b111, 0b100, 0b111, 0b001, 0b111],
+    [0b111, 0b100, 0b111, 0b101, 0b111],
+    [0b111, 0b001, 0b001, 0b001, 0b001],
+    [0b111, 0b101, 0b111, 0b101, 0b111],
+    [0b111, 0b101, 0b111, 0b001, 0b111],
+];
+
+impl Canvas {
+    /// The decimal number `n` with its top left corner at `at`, each bitmap
+    /// pixel a square of side `cell`, in `c` on an outline of `outline`.
+    fn number(&mut self, n: usize, at: [f64; 2], cell: f64, c: Rgb8, outline: Rgb8) {
+        let digits: Vec<usize> = n
+            .to_string()
+            .bytes()
+            .map(|b| usize::from(b - b'0'))
+            .collect();
+        for (pad, colour) in [(cell / 2.0, outline), (0.0, c)] {
+            for (k, &d) in digits.iter().enumerate() {
+                for (row, bits) in DIGITS[d].iter().enumerate() {
+                    for col in 0..3 {
+                        if bits >> (2 - col) & 1 == 0 {
+                            continue;
+                        }
+                        let x0 = at[0] + (4 * k + col) as f64 * cell - pad;
+                        let y0 = at[1] + row as f64 * cell - pad;
+                        let side = cell + 2.0 * pad;
+                        for y in y0.round() as i64..(y0 + side).round() as i64 {
+                            for x in x0.round() as i64..(x0 + side).round() as i64 {
+                                self.set(x, y, colour);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// The part of segment `a`–`b` within the picture `[−m, w + m] × [−m, h + m]`
 /// (Liang–Barsky), or `None`.
 fn clip(a: [f64; 2], b: [f64; 2], w: f64, h: f64, m: f64) -> Option<([f64; 2], [f64; 2])> {
@@ -256,9 +303,18 @@ pub fn draw_overlay(
             cv.disc(q, 2.0 * unit, POINT);
         }
     }
-    for &c in &scene.candidates {
+    for (k, &c) in scene.candidates.iter().enumerate() {
         cv.ring(c, 6.0 * unit, 3.0 * unit, RING);
         cv.ring(c, 6.0 * unit, 1.5 * unit, CANDIDATE);
+        // Its number as listed, up and to the right of the ring.
+        let cell = 2.0 * unit.round();
+        cv.number(
+            k + 1,
+            [c[0] + 9.0 * unit, c[1] - 9.0 * unit - 5.0 * cell],
+            cell,
+            CANDIDATE,
+            RING,
+        );
     }
     let inside = v[0] >= 0.0 && v[1] >= 0.0 && v[0] <= w as f64 && v[1] <= h as f64;
     let arm = 12.0 * unit;

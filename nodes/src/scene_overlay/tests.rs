@@ -68,6 +68,13 @@ fn draws_the_classes_lines_guides_and_points_where_they_are() {
     // The candidate's ring (radius 6 at this size), not its centre.
     assert_eq!(at(126, 60), CANDIDATE);
     assert_ne!(at(120, 60), CANDIDATE);
+    // Its number, 1, up and to the right: the glyph's stem (the middle
+    // column, 2 px cells from (129, 41)) drawn, the cells beside its foot's
+    // top rows not.
+    assert_eq!(at(131, 42), CANDIDATE, "the top of the 1");
+    assert_eq!(at(131, 48), CANDIDATE, "the stem of the 1");
+    assert_eq!(at(133, 46), RING, "the outline beside the stem");
+    assert_ne!(at(134, 46), CANDIDATE);
     // Tints: a floor pixel is greenish, a frontal one bluish, a left wall
     // orange-ish (away from every mark).
     let [r, g, b] = at(150, 270);
