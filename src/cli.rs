@@ -141,8 +141,9 @@ struct PinArgs {
     /// Print the point without rewriting the file.
     #[arg(long)]
     dry_run: bool,
-    /// Pin the N-th of the other candidates a flagged estimate lists (1 is
-    /// the first listed) instead of the estimate itself.
+    /// Pin the N-th of the other candidates a flagged estimate lists at full
+    /// resolution (1 is the first listed; `--dry-run` prints the list, and a
+    /// full-scale scene_overlay numbers them) instead of the estimate itself.
     #[arg(long, value_name = "N")]
     candidate: Option<usize>,
     /// Largest image accepted, in megapixels.
@@ -645,17 +646,18 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
             scene.candidates[n - 1]
         }
     };
-    let [x, y] = chosen.map(|c| (c / k * 10.0).round() / 10.0);
+    // In painting pixels, to 0.1 px.
+    let to_painting = |p: [f64; 2]| p.map(|c| (c / k * 10.0).round() / 10.0);
+    let [x, y] = to_painting(chosen);
     let mut pinned = original;
     pinned.set_param(&node, "mode", ParamValue::Text("manual".into()))?;
     pinned.set_param(&node, "point", ParamValue::Point([x, y]))?;
     if let Some(n) = args.candidate {
+        let [ex, ey] = to_painting(scene.vanishing_point);
         println!(
             "node `{node}`: candidate {n} at ({x}, {y}) painting px (the estimate, at confidence \
-             {:.2}, is at ({}, {}))",
+             {:.2}, is at ({ex}, {ey}))",
             scene.confidence,
-            (scene.vanishing_point[0] / k * 10.0).round() / 10.0,
-            (scene.vanishing_point[1] / k * 10.0).round() / 10.0,
         );
     } else {
         println!(

@@ -847,6 +847,12 @@ fn pin_a_listed_candidate() {
     );
     fails(
         tmp.path(),
+        &["pin", gs, "--input", &input, "--candidate", "0"],
+        2,
+        &["--candidate 0: the estimate lists candidates 1 to 5"],
+    );
+    fails(
+        tmp.path(),
         &["pin", gs, "--input", &input, "--candidate", "9"],
         2,
         &[
@@ -868,8 +874,11 @@ fn pin_a_listed_candidate() {
     else {
         panic!("{:?}", pinned.nodes["vp"].params)
     };
-    // The reference of the painting tests, (965.3, 373.8), within 2 % of the diagonal.
-    let diag = 1568f64.hypot(1138.0);
+    // The reference of the painting tests, (965.3, 373.8), within 2 % of the
+    // diagonal of the painting (1568×1138).
+    let (w, h) = image::image_dimensions(&fa).unwrap();
+    assert_eq!((w, h), (1568, 1138));
+    let diag = f64::from(w).hypot(f64::from(h));
     assert!(
         (x - 965.3).hypot(y - 373.8) < 0.02 * diag,
         "pinned at ({x}, {y})"

@@ -174,7 +174,7 @@ impl Canvas {
             for (k, &d) in digits.iter().enumerate() {
                 for (row, bits) in DIGITS[d].iter().enumerate() {
                     for col in 0..3 {
-                        if bits >> (2 - col) & 1 == 0 {
+                        if (bits >> (2 - col)) & 1 == 0 {
                             continue;
                         }
                         let x0 = at[0] + (4 * k + col) as f64 * cell - pad;
@@ -306,15 +306,23 @@ pub fn draw_overlay(
     for (k, &c) in scene.candidates.iter().enumerate() {
         cv.ring(c, 6.0 * unit, 3.0 * unit, RING);
         cv.ring(c, 6.0 * unit, 1.5 * unit, CANDIDATE);
-        // Its number as listed, up and to the right of the ring.
+        // Its number as listed, up and to the right of the ring, or on the
+        // other side where that would leave the picture.
         let cell = 2.0 * unit.round();
-        cv.number(
-            k + 1,
-            [c[0] + 9.0 * unit, c[1] - 9.0 * unit - 5.0 * cell],
-            cell,
-            CANDIDATE,
-            RING,
-        );
+        let n = k + 1;
+        let width = (4 * n.to_string().len() - 1) as f64 * cell;
+        let gap = 9.0 * unit;
+        let x = if c[0] + gap + width <= w as f64 {
+            c[0] + gap
+        } else {
+            c[0] - gap - width
+        };
+        let y = if c[1] - gap - 5.0 * cell >= 0.0 {
+            c[1] - gap - 5.0 * cell
+        } else {
+            c[1] + gap
+        };
+        cv.number(n, [x, y], cell, CANDIDATE, RING);
     }
     let inside = v[0] >= 0.0 && v[1] >= 0.0 && v[0] <= w as f64 && v[1] <= h as f64;
     let arm = 12.0 * unit;

@@ -68,13 +68,15 @@ fn draws_the_classes_lines_guides_and_points_where_they_are() {
     // The candidate's ring (radius 6 at this size), not its centre.
     assert_eq!(at(126, 60), CANDIDATE);
     assert_ne!(at(120, 60), CANDIDATE);
-    // Its number, 1, up and to the right: the glyph's stem (the middle
-    // column, 2 px cells from (129, 41)) drawn, the cells beside its foot's
-    // top rows not.
+    // Its number, 1, up and to the right: a 3×5 glyph of 2 px cells from
+    // (129, 41). The stem is the middle column; the second row has the flag
+    // on the left (bits 110), not on the right; the foot spans all three.
     assert_eq!(at(131, 42), CANDIDATE, "the top of the 1");
     assert_eq!(at(131, 48), CANDIDATE, "the stem of the 1");
+    assert_eq!(at(129, 44), CANDIDATE, "the flag of the 1, on the left");
+    assert_ne!(at(133, 44), CANDIDATE, "no flag on the right");
     assert_eq!(at(133, 46), RING, "the outline beside the stem");
-    assert_ne!(at(134, 46), CANDIDATE);
+    assert_eq!(at(134, 50), CANDIDATE, "the foot's right end");
     // Tints: a floor pixel is greenish, a frontal one bluish, a left wall
     // orange-ish (away from every mark).
     let [r, g, b] = at(150, 270);
@@ -175,4 +177,16 @@ fn the_node_writes_a_png_of_the_picture_and_names_mismatched_inputs() {
     let other = Labels::from_raster(Raster::filled(40, 30, 1u32));
     let e = eval(gray, scene, Some(other), &[]).unwrap_err().to_string();
     assert!(e.contains("labels") && e.contains("40x30"), "{e}");
+}
+
+/// A candidate by the top right corner has its number below and to the left
+/// of its ring, inside the picture.
+#[test]
+fn a_candidates_number_stays_in_the_picture() {
+    let (gray, labels, mut scene) = room();
+    scene.candidates = vec![[395.0, 5.0]];
+    let img = draw_overlay(&gray, &scene, Some(&labels), &style(false));
+    // The glyph's 2 px cells from (380, 14): the top of the 1's stem.
+    assert_eq!(*img.at(382, 14), CANDIDATE);
+    assert_eq!(*img.at(382, 20), CANDIDATE, "the stem");
 }

@@ -7,7 +7,8 @@
 //! about [`WORK_DIAGONAL_PX`] pixels, so a 20 MP painting costs what a 2 MP
 //! one does) and
 //! intersects them robustly ([`robust`]: seeded RANSAC over pairs scored by
-//! how evenly the supporting segments surround the candidate, a preference
+//! how evenly the supporting segments surround the candidate, each counted
+//! by how many horizontal and vertical edges lie around it, a preference
 //! for points inside the picture, then length-weighted least squares),
 //! reporting a confidence in [0, 1] (high when long lines from several sides
 //! agree, low for a few short edges, a one-sided fan, or a support no larger
@@ -144,8 +145,10 @@ pub fn auto_vanishing_point(
         .iter()
         .map(|g| g.scaled(f))
         .collect();
+    // With the user's choice of lines, the search weighs none by its context.
+    let chosen = matches!(labels, Some((_, filter)) if !filter.is_empty());
     let allowed: Vec<bool> = match labels {
-        Some((l, filter)) if !filter.is_empty() => segments
+        Some((l, filter)) if chosen => segments
             .iter()
             .map(|g| line_allowed(g, l, filter))
             .collect(),
@@ -168,7 +171,7 @@ pub fn auto_vanishing_point(
         bounds: Some([0.0, 0.0, w as f64, h as f64]),
         iterations: ITERATIONS,
         pixel: s.pixel,
-        context: !matches!(labels, Some((_, f)) if !f.is_empty()),
+        context: !chosen,
     };
     let mut found = robust_candidates(
         &kept,
@@ -371,7 +374,7 @@ const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "lines_in",
         kind: ParamKind::Map { value: &BOOL },
-        doc: "segment → true: only lines in or along the segments marked true count; false: lines lying only in that segment are ignored (needs `labels`)",
+        doc: "segment → true: only lines in or along the segments marked true count; false: lines lying only in that segment are ignored (needs `labels`; the search then weighs no line by the edges around it)",
     },
 ];
 
@@ -389,7 +392,8 @@ impl Node for VanishingPoint {
         "The vanishing point V of the single-point perspective (paper §2.2), defining the \
          horizon and the vertical line through V: estimated from straight line segments \
          (LSD-style detector, seeded RANSAC scored by the spread of the supporting lines \
-         around V, weighted least squares) with a confidence in [0, 1] = strength of the \
+         around V, each weighted by the share of horizontal and vertical edges around it, \
+         weighted least squares) with a confidence in [0, 1] = strength of the \
          support × its spread around V × its significance over chance (stats \
          `support_diag`, `spread`, `significance_sigma`); a flagged estimate's notes list the \
          next best distinct candidates; or given by hand, as a point or as orthogonals drawn \

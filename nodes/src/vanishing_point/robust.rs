@@ -28,23 +28,25 @@
 //! γ = 0.55 keeps every other test painting's estimate (see
 //! `docs/DECISIONS.md` for the sweep).
 //!
-//! In the ranking each supporter counts with a **context weight**: the
-//! share of the length of the detected segments around it (midpoints within
-//! a radius r of [`CONTEXT_DIAGONALS`]) that lies within [`AXIS_DEG`] of
+//! In the ranking each supporter counts with a **context weight**: the share
+//! of the length of the detected segments around it (midpoints within r =
+//! [`CONTEXT_DIAGONALS`] × the diagonal) that lies within [`AXIS_DEG`] of
 //! horizontal or vertical, `(aligned + r/2) / (all + r)` (a prior of one
 //! radius of length at even odds, so that a segment with few neighbours is
-//! neither rewarded nor punished for them), but at least [`CONTEXT_FLOOR`]. The orthogonals of a one-point
-//! perspective belong to rectilinear things — pavements, walls, buildings,
-//! furniture — whose other edges are the picture's horizontals and
-//! verticals; the pencils of edges that converge by accident in the figures
-//! (folds, feathers, hair, the streaks of a sky) have few such neighbours.
-//! The weight only orders the hypotheses: the refinement and the
-//! confidence use the plain lengths, so the confidence means what it meant
-//! without it. Where the user has chosen the lines (`lines_in`), the
-//! choice takes the place of the weight ([`RobustSettings::context`] off). Candidates outside `bounds` (the picture) count with
-//! [`OUTSIDE_WEIGHT`] of their score: V may lie outside, but a painting's
-//! clutter converges by chance far more often on the large area around the
-//! picture than on the picture itself.
+//! neither rewarded nor punished for them), but at least [`CONTEXT_FLOOR`].
+//! The orthogonals of a one-point perspective belong to rectilinear things —
+//! pavements, walls, buildings, furniture — whose other edges are the
+//! picture's horizontals and verticals; the pencils of edges that converge by
+//! accident in the figures (folds, feathers, hair, the streaks of a sky) have
+//! few such neighbours. The weight only orders the hypotheses: the refinement
+//! and the confidence use the plain lengths, so the confidence means what it
+//! meant without it. Where the user has chosen the lines (`lines_in`), the
+//! choice takes the place of the weight ([`RobustSettings::context`] off).
+//!
+//! Candidates outside `bounds` (the picture) count with [`OUTSIDE_WEIGHT`] of
+//! their score: V may lie outside, but a painting's clutter converges by
+//! chance far more often on the large area around the picture than on the
+//! picture itself.
 //!
 //! The best hypothesis is refined by minimising Σ Lᵢ² (nᵢ·V − cᵢ)² over its
 //! inliers (nᵢ the unit normal of segment i, Lᵢ its length), re-selecting the
@@ -251,7 +253,14 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
         .map(|g| Line::of(g, s.pixel))
         .filter(|l| l.len.is_finite() && l.mid.iter().all(|c| c.is_finite()))
         .collect();
-    let mut lines: Vec<Line> = all.iter().copied().filter(|l| usable(l, s, ex)).collect();
+    // Each usable line with its index in `all` (a segment is not its own
+    // neighbour; another with the same midpoint is).
+    let (own, mut lines): (Vec<usize>, Vec<Line>) = all
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| usable(l, s, ex))
+        .map(|(i, l)| (i, *l))
+        .unzip();
     let r = CONTEXT_DIAGONALS * s.diagonal;
     if !s.context || r.is_nan() || r <= 0.0 || lines.is_empty() {
         return lines;
@@ -275,15 +284,15 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     for (i, l) in all.iter().enumerate() {
         grid.entry(cell(l.mid)).or_default().push(i);
     }
-    for l in &mut lines {
+    for (l, &me) in lines.iter_mut().zip(&own) {
         let (cx, cy) = cell(l.mid);
         let (mut aligned, mut total) = (0.0, 0.0);
-        for gy in cy.saturating_sub(1)..=cy + 1 {
-            for gx in cx.saturating_sub(1)..=cx + 1 {
+        for gy in cy.saturating_sub(1)..=cy.saturating_add(1) {
+            for gx in cx.saturating_sub(1)..=cx.saturating_add(1) {
                 for &j in grid.get(&(gx, gy)).map_or(&[][..], |v| &v[..]) {
                     let o = &all[j];
                     let d = (o.mid[0] - l.mid[0]).hypot(o.mid[1] - l.mid[1]);
-                    if d < r && d > 0.0 {
+                    if d < r && j != me {
                         total += o.len;
                         if o.dir[1].abs() < axis || o.dir[0].abs() < axis {
                             aligned += o.len;
@@ -319,7 +328,11 @@ fn usable(l: &Line, s: &RobustSettings, ex: f64) -> bool {
     // |sin| of the angle to the x axis and to the y axis.
     let near_h = l.dir[1].abs() < ex;
     let near_v = l.dir[0].abs() < ex;
-    l.len >= s.min_length && !near_h && !near_v && l.len.is_finite()
+    l.len >= s.min_length
+        && !near_h
+        && !near_v
+        && l.len.is_finite()
+        && l.mid.iter().all(|c| c.is_finite())
 }
 
 /// Whether `l` supports `v` at base tolerance `tol` (a sine) with V at
@@ -809,12 +822,13 @@ mod tests {
         // A horizontal and a vertical edge beside each of the room's rays.
         let edge = |a: [f64; 2], b: [f64; 2]| LineSegment { a, b, width: 2.0 };
         for &d in &angles {
-            let (c, s) = (f64::cos(d * 0.017_453_3), f64::sin(d * 0.017_453_3));
+            let (c, s) = (d.to_radians().cos(), d.to_radians().sin());
             let m = [room[0] + 120.0 * c + 20.0, room[1] + 120.0 * s + 20.0];
             segs.push(edge([m[0] - 40.0, m[1]], [m[0] + 40.0, m[1]]));
             segs.push(edge([m[0], m[1] - 40.0], [m[0], m[1] + 40.0]));
         }
-        // The fan: a dozen rays, close together, twice the room's length.
+        // The fan: a dozen rays, close together, twice the room's rays'
+        // total length.
         segs.extend((0..12).map(|k| ray(fan, 5.0 + 30.0 * k as f64, 40.0, 253.0)));
         let near = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]) < 1.0;
         let plain = RobustSettings {

@@ -817,74 +817,69 @@ fn listed_candidates(note: &str) -> Vec<[f64; 2]> {
 }
 
 /// Flagged misses list the right point among the other candidates, so a
-/// user reading the report can pick it with `mode` "manual": Fra Angelico
-/// at full scale (its third candidate, 0.5 % of the diagonal off) and the
-/// plain Perugino at a preview scale of ½ (a 400 px copy, where the
-/// estimate misses and the right point is the first alternative, 1.6 %
-/// off). The listed points are in painting pixels.
+/// user reading the report can pick it with `mode` "manual" (or `rilievo
+/// pin --candidate N`): Fra Angelico at full scale (its second listed
+/// candidate, 0.5 % of the diagonal off) and the plain Perugino at a
+/// preview scale of ½ (a 400 px copy, where the estimate misses and the
+/// right point is the first listed, 1.6 % off). The listed points are in
+/// painting pixels.
 #[test]
 fn flagged_misses_list_the_right_point_among_the_candidates() {
-    for (name, file, reference, scale) in [
+    for (name, file, reference, reduce, listed_as) in [
         (
             "fra angelico",
             "tests/data/paintings/fra_angelico_annunciation_san_marco.jpg",
             FRA_ANGELICO_VP,
-            1.0,
+            1,
+            2,
         ),
         (
             "perugino",
             "tests/data/paintings/perugino_delivery_of_the_keys.jpg",
             PERUGINO_VP,
-            0.5,
+            2,
+            1,
         ),
     ] {
         let g = painting(file);
         let diag = (g.width() as f64).hypot(g.height() as f64);
-        let mut at_scale = Vec::new();
-        {
-            let input = if scale == 1.0 {
-                g.clone()
-            } else {
-                box_reduce(&g, 2)
-            };
-            let out = eval(input, None, &[], scale).unwrap();
-            let s = scene_of(&out);
-            assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
-            let note = s
-                .notes
-                .iter()
-                .find(|n| n.starts_with("other candidates"))
-                .unwrap_or_else(|| panic!("{name}: no candidates in {:?}", s.notes));
-            eprintln!("{name} at scale {scale}: {note}");
-            let listed = listed_candidates(note);
-            // The scene carries them (for the overlay), and the lines with
-            // their roles: as many supporters as the estimate's inliers.
-            assert_eq!(s.candidates.len(), listed.len());
-            let supports = s
-                .lines
-                .iter()
-                .filter(|l| l.role == crate::scene::LineRole::Supports)
-                .count();
-            assert_eq!(
-                out.stats.get("inliers"),
-                Some(&Stat::Int(supports as i64)),
-                "{name}"
-            );
-            assert!(
-                (2..=ALTERNATIVES).contains(&listed.len()),
-                "{name}: {listed:?}"
-            );
-            let best = listed
-                .iter()
-                .map(|p| (p[0] - reference[0]).hypot(p[1] - reference[1]))
-                .fold(f64::INFINITY, f64::min);
-            assert!(
-                best < TOLERANCE_DIAGONALS * diag,
-                "{name} at scale {scale}: nearest candidate {best:.1} px off"
-            );
-            at_scale.push(listed);
-        }
-        eprintln!("{name}: {at_scale:?}");
+        let off = |p: [f64; 2]| (p[0] - reference[0]).hypot(p[1] - reference[1]);
+        let out = eval(box_reduce(&g, reduce), None, &[], 1.0 / reduce as f64).unwrap();
+        let s = scene_of(&out);
+        // A miss, and flagged.
+        let v = s.vanishing_point.map(|c| c * reduce as f64);
+        assert!(off(v) >= TOLERANCE_DIAGONALS * diag, "{name}: {v:?}");
+        assert!(s.confidence < CONFIDENT, "{name}: {}", s.confidence);
+        let note = s
+            .notes
+            .iter()
+            .find(|n| n.starts_with("other candidates"))
+            .unwrap_or_else(|| panic!("{name}: no candidates in {:?}", s.notes));
+        eprintln!("{name} at 1/{reduce}: {note}");
+        let listed = listed_candidates(note);
+        // The scene carries them (for the overlay), and the lines with
+        // their roles: as many supporters as the estimate's inliers.
+        assert_eq!(s.candidates.len(), listed.len());
+        let supports = s
+            .lines
+            .iter()
+            .filter(|l| l.role == crate::scene::LineRole::Supports)
+            .count();
+        assert_eq!(
+            out.stats.get("inliers"),
+            Some(&Stat::Int(supports as i64)),
+            "{name}"
+        );
+        assert!(
+            (2..=ALTERNATIVES).contains(&listed.len()),
+            "{name}: {listed:?}"
+        );
+        let right = listed[listed_as - 1];
+        assert!(
+            off(right) < TOLERANCE_DIAGONALS * diag,
+            "{name} at 1/{reduce}: candidate {listed_as} {right:?} is {:.1} px off",
+            off(right)
+        );
     }
 }
 
@@ -992,7 +987,8 @@ const PAINTINGS: [(&str, &str, Option<[f64; 2]>); 12] = [
 fn every_painting_table() {
     let f: usize = std::env::var("VP_TABLE_SCALE")
         .map(|v| v.parse().unwrap())
-        .unwrap_or(1);
+        .unwrap_or(1)
+        .max(1);
     let mut rows = String::new();
     for (name, file, r) in PAINTINGS {
         let g = painting(file);
