@@ -606,9 +606,11 @@ fn low_confidence_note(e: &VpEstimate) -> String {
 fn alternatives_note(alternatives: &[VpEstimate], to_painting: f64) -> String {
     let list: Vec<String> = alternatives
         .iter()
-        .map(|a| {
+        .enumerate()
+        .map(|(k, a)| {
             format!(
-                "({:.0}, {:.0}) confidence {:.2}",
+                "{} ({:.0}, {:.0}) confidence {:.2}",
+                k + 1,
                 a.point[0] * to_painting,
                 a.point[1] * to_painting,
                 a.confidence
@@ -616,8 +618,9 @@ fn alternatives_note(alternatives: &[VpEstimate], to_painting: f64) -> String {
         })
         .collect();
     format!(
-        "other candidates, best scored first (painting px; to use one, set `mode` to \
-         \"manual\" and `point` to it): {}",
+        "other candidates, best scored first and numbered as the scene overlay draws them \
+         (painting px; to use one, set `mode` to \"manual\" and `point` to it, or run \
+         `rilievo pin GRAPH --candidate N`, which numbers the full-resolution list): {}",
         list.join("; ")
     )
 }

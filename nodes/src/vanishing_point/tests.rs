@@ -808,7 +808,11 @@ fn fra_angelico_with_the_figures_marked() {
 fn listed_candidates(note: &str) -> Vec<[f64; 2]> {
     let list = note.split_once("): ").map_or("", |(_, l)| l);
     list.split("; ")
-        .filter_map(|c| {
+        .enumerate()
+        .filter_map(|(k, c)| {
+            // "N (x, y) confidence c", numbered from 1.
+            let (n, c) = c.split_once(' ')?;
+            assert_eq!(n, (k + 1).to_string(), "{note}");
             let inner = c.strip_prefix('(')?.split_once(')')?.0;
             let (x, y) = inner.split_once(", ")?;
             Some([x.parse().ok()?, y.parse().ok()?])
