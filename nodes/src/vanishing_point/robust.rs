@@ -851,6 +851,51 @@ mod tests {
         );
     }
 
+    /// A coordinate: mostly in and around a picture, sometimes far away or
+    /// not finite.
+    fn coordinate() -> impl proptest::strategy::Strategy<Value = f64> {
+        proptest::prop_oneof![
+            6 => -2000.0f64..3000.0,
+            1 => proptest::sample::select(vec![1e12, -1e12, 1e300, -1e300, f64::NAN, f64::INFINITY]),
+            1 => 1e11f64..1e13,
+        ]
+    }
+
+    proptest::proptest! {
+        /// Whatever the segments (far outside the picture, degenerate,
+        /// duplicated, not finite), the search returns finite points with
+        /// confidences in [0, 1], or a failure; never a panic; and the same
+        /// input gives the same answer, with the context weight on or off.
+        #[test]
+        fn any_segments_give_finite_candidates_or_a_failure(
+            raw in proptest::collection::vec(
+                (coordinate(), coordinate(), coordinate(), coordinate(), proptest::bool::ANY),
+                0..60,
+            ),
+            context in proptest::bool::ANY,
+        ) {
+            let mut segs: Vec<LineSegment> = Vec::new();
+            for &(x0, y0, x1, y1, again) in &raw {
+                // Some segments are the previous one again (the same midpoint).
+                let g = match segs.last() {
+                    Some(&last) if again => last,
+                    _ => LineSegment { a: [x0, y0], b: [x1, y1], width: 2.0 },
+                };
+                segs.push(g);
+            }
+            let s = RobustSettings { context, ..settings() };
+            let first = robust_candidates(&segs, &s, 4, 50.0);
+            proptest::prop_assert_eq!(&first, &robust_candidates(&segs, &s, 4, 50.0));
+            if let Ok(c) = first {
+                proptest::prop_assert!(!c.is_empty() && c.len() <= 4);
+                for e in &c {
+                    proptest::prop_assert!(e.point.iter().all(|v| v.is_finite()), "{:?}", e);
+                    proptest::prop_assert!((0.0..=1.0).contains(&e.confidence), "{:?}", e);
+                }
+            }
+        }
+    }
+
     #[test]
     fn too_few_or_parallel_segments_fail_clearly() {
         let one = [ray([0.0, 0.0], 30.0, 10.0, 100.0)];
