@@ -146,6 +146,33 @@ impl Canvas {
     }
 }
 
+/// Whether `p` lies in the `w`×`h` picture (its border included).
+fn inside_picture(p: [f64; 2], w: usize, h: usize) -> bool {
+    p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= w as f64 && p[1] <= h as f64
+}
+
+/// Where the ray from the picture's centre towards `p` (outside it) leaves
+/// the picture, and the ray's unit direction.
+fn border_tip(w: usize, h: usize, p: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    let c = [w as f64 / 2.0, h as f64 / 2.0];
+    let d = [p[0] - c[0], p[1] - c[1]];
+    let n = d[0].hypot(d[1]).max(1e-9);
+    let u = [d[0] / n, d[1] / n];
+    let reach = |u: f64, size: f64, c: f64| {
+        if u > 0.0 {
+            (size - 1.0 - c) / u
+        } else if u < 0.0 {
+            -c / u
+        } else {
+            f64::INFINITY
+        }
+    };
+    let t = reach(u[0], w as f64, c[0])
+        .min(reach(u[1], h as f64, c[1]))
+        .max(0.0);
+    ([c[0] + t * u[0], c[1] + t * u[1]], u)
+}
+
 /// Digits 0–9 as 3×5 bitmaps, a row per entry (top first), the high bit of
 /// three on the left.
 const DIGITS: [[u8; 5]; 10] = [
@@ -162,6 +189,17 @@ const DIGITS: [[u8; 5]; 10] = [
 ];
 
 impl Canvas {
+    /// A wedge of arm `arm` and line width `t` whose tip is at `tip`,
+    /// pointing along `u`.
+    fn arrow(&mut self, tip: [f64; 2], u: [f64; 2], arm: f64, t: f64, c: Rgb8) {
+        let base = [tip[0] - 2.0 * arm * u[0], tip[1] - 2.0 * arm * u[1]];
+        let side = [-u[1] * arm * 0.6, u[0] * arm * 0.6];
+        for s in [1.0, -1.0] {
+            self.line([base[0] + s * side[0], base[1] + s * side[1]], tip, t, c);
+        }
+        self.line(base, tip, t, c);
+    }
+
     /// The decimal number `n` with its top left corner at `at`, each bitmap
     /// pixel a square of side `cell`, in `c` on an outline of `outline`.
     fn number(&mut self, n: usize, at: [f64; 2], cell: f64, c: Rgb8, outline: Rgb8) {
@@ -304,8 +342,17 @@ pub fn draw_overlay(
         }
     }
     for (k, &c) in scene.candidates.iter().enumerate() {
-        cv.ring(c, 6.0 * unit, 3.0 * unit, RING);
-        cv.ring(c, 6.0 * unit, 1.5 * unit, CANDIDATE);
+        let c = if inside_picture(c, w, h) {
+            cv.ring(c, 6.0 * unit, 3.0 * unit, RING);
+            cv.ring(c, 6.0 * unit, 1.5 * unit, CANDIDATE);
+            c
+        } else {
+            // Outside: a smaller wedge on the border, numbered beside it.
+            let (tip, u) = border_tip(w, h, c);
+            cv.arrow(tip, u, 8.0 * unit, 3.0 * unit, RING);
+            cv.arrow(tip, u, 8.0 * unit, 1.5 * unit, CANDIDATE);
+            [tip[0] - 12.0 * unit * u[0], tip[1] - 12.0 * unit * u[1]]
+        };
         // Its number as listed, up and to the right of the ring, or on the
         // other side where that would leave the picture.
         let cell = 2.0 * unit.round();
@@ -324,48 +371,16 @@ pub fn draw_overlay(
         };
         cv.number(n, [x, y], cell, CANDIDATE, RING);
     }
-    let inside = v[0] >= 0.0 && v[1] >= 0.0 && v[0] <= w as f64 && v[1] <= h as f64;
     let arm = 12.0 * unit;
-    if inside {
+    if inside_picture(v, w, h) {
         cv.ring(v, 8.0 * unit, 3.5 * unit, RING);
         cv.ring(v, 8.0 * unit, 2.0 * unit, VP);
         cv.line([v[0] - arm, v[1]], [v[0] + arm, v[1]], 2.0 * unit, VP);
         cv.line([v[0], v[1] - arm], [v[0], v[1] + arm], 2.0 * unit, VP);
     } else {
         // A wedge on the border pointing at V, from the picture's centre.
-        let c = [w as f64 / 2.0, h as f64 / 2.0];
-        let d = [v[0] - c[0], v[1] - c[1]];
-        let n = d[0].hypot(d[1]).max(1e-9);
-        let u = [d[0] / n, d[1] / n];
-        let reach = [
-            if u[0] > 0.0 {
-                (w as f64 - 1.0 - c[0]) / u[0]
-            } else if u[0] < 0.0 {
-                -c[0] / u[0]
-            } else {
-                f64::INFINITY
-            },
-            if u[1] > 0.0 {
-                (h as f64 - 1.0 - c[1]) / u[1]
-            } else if u[1] < 0.0 {
-                -c[1] / u[1]
-            } else {
-                f64::INFINITY
-            },
-        ];
-        let t = reach[0].min(reach[1]).max(0.0);
-        let tip = [c[0] + t * u[0], c[1] + t * u[1]];
-        let base = [tip[0] - 2.0 * arm * u[0], tip[1] - 2.0 * arm * u[1]];
-        let side = [-u[1] * arm * 0.6, u[0] * arm * 0.6];
-        for s in [1.0, -1.0] {
-            cv.line(
-                [base[0] + s * side[0], base[1] + s * side[1]],
-                tip,
-                2.0 * unit,
-                VP,
-            );
-        }
-        cv.line(base, tip, 2.0 * unit, VP);
+        let (tip, u) = border_tip(w, h, v);
+        cv.arrow(tip, u, arm, 2.0 * unit, VP);
     }
     Raster::from_fn(w, h, |x, y| cv.px[y * w + x])
 }

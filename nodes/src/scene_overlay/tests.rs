@@ -190,3 +190,26 @@ fn a_candidates_number_stays_in_the_picture() {
     assert_eq!(*img.at(382, 14), CANDIDATE);
     assert_eq!(*img.at(382, 20), CANDIDATE, "the stem");
 }
+
+/// A candidate outside the picture is a wedge on the border where the ray
+/// from the centre towards it leaves, numbered inside the picture.
+#[test]
+fn a_candidate_outside_is_pointed_at_and_numbered() {
+    let (gray, labels, mut scene) = room();
+    scene.candidates = vec![[-300.0, 150.0]];
+    let img = draw_overlay(&gray, &scene, Some(&labels), &style(false));
+    let marked: Vec<(usize, usize)> = (0..300)
+        .flat_map(|y| (0..400).map(move |x| (x, y)))
+        .filter(|&(x, y)| *img.at(x, y) == CANDIDATE)
+        .collect();
+    assert!(!marked.is_empty());
+    assert!(
+        marked.iter().all(|&(x, y)| x < 60 && (100..200).contains(&y)),
+        "{:?}",
+        &marked[..marked.len().min(10)]
+    );
+    // The wedge reaches the left border; the number (a 1, its stem in the
+    // glyph's middle column) stands right of the wedge's base.
+    assert!(marked.iter().any(|&(x, _)| x < 3));
+    assert!(marked.iter().any(|&(x, _)| x > 25));
+}
