@@ -14,9 +14,10 @@
 //!   `lines_in`) dark gray;
 //! * the horizon and the vertical line through V in yellow, and V itself as a
 //!   ringed cross (on the border, pointing at it, when V lies outside);
-//! * a flagged estimate's other candidates as magenta rings, each numbered
-//!   as the notes list them (the N of `rilievo pin --candidate N`), and each
-//!   plane's contact point and G₀ point as a ringed dot.
+//! * a flagged estimate's other candidates as magenta rings (a smaller
+//!   wedge on the border for one outside the picture), each numbered as the
+//!   notes list them (the N of `rilievo pin --candidate N`), and each plane's
+//!   contact point and G₀ point as a ringed dot.
 //!
 //! Marks are sized from the image diagonal, so a preview and a full run look
 //! alike. The picture is an 8-bit sRGB PNG, like `render_preview`'s.

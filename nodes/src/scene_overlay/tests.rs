@@ -204,7 +204,9 @@ fn a_candidate_outside_is_pointed_at_and_numbered() {
         .collect();
     assert!(!marked.is_empty());
     assert!(
-        marked.iter().all(|&(x, y)| x < 60 && (100..200).contains(&y)),
+        marked
+            .iter()
+            .all(|&(x, y)| x < 60 && (100..200).contains(&y)),
         "{:?}",
         &marked[..marked.len().min(10)]
     );
