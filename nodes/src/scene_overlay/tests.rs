@@ -105,15 +105,21 @@ fn draws_the_classes_lines_guides_and_points_where_they_are() {
     assert_eq!(*plain.at(150, 270), background(*gray.at(150, 270)));
 }
 
+/// The pixels of `img` that are `colour`, row by row.
+fn pixels_of(img: &Raster<Rgb8>, colour: Rgb8) -> Vec<(usize, usize)> {
+    let (w, h) = img.size();
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| *img.at(x, y) == colour)
+        .collect()
+}
+
 #[test]
 fn v_outside_the_picture_is_pointed_at_from_the_border() {
     let (gray, labels, mut scene) = room();
     scene.vanishing_point = [-300.0, 100.0];
     let img = draw_overlay(&gray, &scene, Some(&labels), &style(true));
-    let red: Vec<(usize, usize)> = (0..300)
-        .flat_map(|y| (0..400).map(move |x| (x, y)))
-        .filter(|&(x, y)| *img.at(x, y) == VP)
-        .collect();
+    let red = pixels_of(&img, VP);
     assert!(!red.is_empty());
     assert!(
         red.iter().all(|&(x, y)| x < 40 && (100..160).contains(&y)),
@@ -198,10 +204,7 @@ fn a_candidate_outside_is_pointed_at_and_numbered() {
     let (gray, labels, mut scene) = room();
     scene.candidates = vec![[-300.0, 150.0]];
     let img = draw_overlay(&gray, &scene, Some(&labels), &style(false));
-    let marked: Vec<(usize, usize)> = (0..300)
-        .flat_map(|y| (0..400).map(move |x| (x, y)))
-        .filter(|&(x, y)| *img.at(x, y) == CANDIDATE)
-        .collect();
+    let marked = pixels_of(&img, CANDIDATE);
     assert!(!marked.is_empty());
     assert!(
         marked
