@@ -626,9 +626,10 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
     let flagged = scene.confidence < rilievo_nodes::vanishing_point::CONFIDENT;
     let chosen = match args.candidate {
         None => scene.vanishing_point,
-        Some(n) => {
-            let listed = scene.candidates.len();
-            if n == 0 || n > listed {
+        Some(n) => match n.checked_sub(1).and_then(|i| scene.candidates.get(i)) {
+            Some(&c) => c,
+            None => {
+                let listed = scene.candidates.len();
                 let what = if listed == 0 {
                     format!(
                         "the estimate (confidence {:.2}) lists no other candidates; it lists \
@@ -643,8 +644,7 @@ fn pin(args: PinArgs) -> Result<(), CliError> {
                     "--candidate {n}: {what}; nothing was pinned"
                 )));
             }
-            scene.candidates[n - 1]
-        }
+        },
     };
     // In painting pixels, to 0.1 px.
     let to_painting = |p: [f64; 2]| p.map(|c| (c / k * 10.0).round() / 10.0);

@@ -12,7 +12,7 @@ use rilievo_nodes::classify_planes::{ClassifyInput, classify_planes};
 use rilievo_nodes::lab_lightness::lab_lightness;
 use rilievo_nodes::plane_gradients::plane_gradients;
 use rilievo_nodes::plane_tree::{TreeInput, plane_tree};
-use rilievo_nodes::scene::{PlaneClass, Scene, SceneLine};
+use rilievo_nodes::scene::{PlaneClass, Scene};
 use rilievo_nodes::scene_overlay::{OverlayStyle, draw_overlay, encode_rgb8};
 use rilievo_nodes::value::{Labels, RgbImage, Segment};
 use rilievo_nodes::vanishing_point::{VpSettings, auto_vanishing_point};
@@ -115,16 +115,7 @@ fn bench_scene(c: &mut Criterion) {
     });
     // The overlay of the finished scene with the estimate's lines, PNG included.
     let mut scene = scene;
-    scene.lines = vp
-        .segments
-        .iter()
-        .zip(&vp.roles)
-        .map(|(g, &role)| SceneLine {
-            a: g.a,
-            b: g.b,
-            role,
-        })
-        .collect();
+    scene.lines = vp.scene_lines();
     let style = OverlayStyle {
         tint: 0.35,
         lines: true,

@@ -125,6 +125,21 @@ pub struct AutoVp {
     pub alternatives: Vec<VpEstimate>,
 }
 
+impl AutoVp {
+    /// The detected segments with their roles, as the scene carries them.
+    pub fn scene_lines(&self) -> Vec<SceneLine> {
+        self.segments
+            .iter()
+            .zip(&self.roles)
+            .map(|(g, &role)| SceneLine {
+                a: g.a,
+                b: g.b,
+                role,
+            })
+            .collect()
+    }
+}
+
 /// Which segments' lines count: label → true (use) / false (ignore).
 pub type LineFilter = std::collections::BTreeMap<u32, bool>;
 
@@ -489,16 +504,7 @@ impl Node for VanishingPoint {
                     stats.push(("spread", Stat::Float(e.spread)));
                     stats.push(("significance_sigma", Stat::Float(e.significance)));
                     let mut scene = Scene::new(size, e.point, e.confidence);
-                    scene.lines = found
-                        .segments
-                        .iter()
-                        .zip(&found.roles)
-                        .map(|(g, &role)| SceneLine {
-                            a: g.a,
-                            b: g.b,
-                            role,
-                        })
-                        .collect();
+                    scene.lines = found.scene_lines();
                     scene.notes.push(format!(
                         "vanishing point estimated from {} of {} usable line segments ({} \
                          detected), RMS angle {:.2} deg",

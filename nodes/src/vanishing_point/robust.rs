@@ -243,6 +243,11 @@ impl Line {
             weight: 1.0,
         }
     }
+
+    /// Whether its length and midpoint are finite numbers.
+    fn is_finite(&self) -> bool {
+        self.len.is_finite() && self.mid.iter().all(|c| c.is_finite())
+    }
 }
 
 /// The usable lines of `segs`, each with its context weight.
@@ -251,7 +256,7 @@ fn usable_lines(segs: &[LineSegment], s: &RobustSettings) -> Vec<Line> {
     let all: Vec<Line> = segs
         .iter()
         .map(|g| Line::of(g, s.pixel))
-        .filter(|l| l.len.is_finite() && l.mid.iter().all(|c| c.is_finite()))
+        .filter(Line::is_finite)
         .collect();
     // Each usable line with its index in `all` (a segment is not its own
     // neighbour; another with the same midpoint is).
@@ -328,11 +333,7 @@ fn usable(l: &Line, s: &RobustSettings, ex: f64) -> bool {
     // |sin| of the angle to the x axis and to the y axis.
     let near_h = l.dir[1].abs() < ex;
     let near_v = l.dir[0].abs() < ex;
-    l.len >= s.min_length
-        && !near_h
-        && !near_v
-        && l.len.is_finite()
-        && l.mid.iter().all(|c| c.is_finite())
+    l.len >= s.min_length && !near_h && !near_v && l.is_finite()
 }
 
 /// Whether `l` supports `v` at base tolerance `tol` (a sine) with V at
