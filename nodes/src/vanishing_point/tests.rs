@@ -985,7 +985,8 @@ const PAINTINGS: [(&str, &str, Option<[f64; 2]>); 12] = [
 /// Debugging aid: prints every painting's automatic estimate, its error,
 /// confidence and candidates' errors, at a preview scale of 1/k with
 /// `VP_TABLE_SCALE=k` (the painting box-reduced by k), so that a change to
-/// the estimate can be judged on all of them at once.
+/// the estimate can be judged on all of them at once; `VP_TABLE_NOTES=1`
+/// adds each scene's notes (the candidates' points and confidences).
 #[test]
 #[ignore = "debugging aid, not a check: prints a table"]
 fn every_painting_table() {
@@ -1011,6 +1012,11 @@ fn every_painting_table() {
             rows += &format!(" {}", pct(off(c.map(|v| v * f as f64))));
         }
         rows += "\n";
+        if std::env::var_os("VP_TABLE_NOTES").is_some() {
+            for n in &s.notes {
+                rows += &format!("    {n}\n");
+            }
+        }
     }
     eprintln!("at 1/{f}:\n{rows}");
 }
