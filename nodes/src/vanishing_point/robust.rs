@@ -823,7 +823,7 @@ mod tests {
         // A horizontal and a vertical edge beside each of the room's rays.
         let edge = |a: [f64; 2], b: [f64; 2]| LineSegment { a, b, width: 2.0 };
         for &d in &angles {
-            let (c, s) = (d.to_radians().cos(), d.to_radians().sin());
+            let (s, c) = d.to_radians().sin_cos();
             let m = [room[0] + 120.0 * c + 20.0, room[1] + 120.0 * s + 20.0];
             segs.push(edge([m[0] - 40.0, m[1]], [m[0] + 40.0, m[1]]));
             segs.push(edge([m[0], m[1] - 40.0], [m[0], m[1] + 40.0]));

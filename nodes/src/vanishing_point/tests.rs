@@ -994,6 +994,7 @@ fn every_painting_table() {
         .map(|v| v.parse().unwrap())
         .unwrap_or(1)
         .max(1);
+    let notes = std::env::var_os("VP_TABLE_NOTES").is_some();
     let mut rows = String::new();
     for (name, file, r) in PAINTINGS {
         let g = painting(file);
@@ -1012,7 +1013,7 @@ fn every_painting_table() {
             rows += &format!(" {}", pct(off(c.map(|v| v * f as f64))));
         }
         rows += "\n";
-        if std::env::var_os("VP_TABLE_NOTES").is_some() {
+        if notes {
             for n in &s.notes {
                 rows += &format!("    {n}\n");
             }
