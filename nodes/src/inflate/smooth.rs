@@ -67,7 +67,7 @@ pub struct Crop {
     pub z: Vec<f32>,
     /// Per pixel: [`OUTSIDE`], or the number (0–8) of its 3×3 neighbours outside the segment.
     pub outside: Vec<u8>,
-    /// Pixels with a neighbour outside, row by row (see [`Edge`]).
+    /// Runs of pixels with a neighbour outside, row by row (see [`Edge`]).
     edges: Vec<Edge>,
     /// Row `y`'s edges are `edges[edge_rows[y]..edge_rows[y + 1]]`.
     edge_rows: Vec<u32>,
@@ -75,12 +75,15 @@ pub struct Crop {
     spans: Vec<(u32, u32)>,
 }
 
-/// A pixel with a 3×3 neighbour outside the segment: its column and, for
-/// each outside neighbour in window order, the pixel whose height mirrors it
-/// across the crack ([`SELF`], [`LEFT`], [`RIGHT`], [`UP`] or [`DOWN`] of it).
+/// A run of `len` adjacent pixels of a row, from column `x`, each with the
+/// same 3×3 neighbours outside the segment: for each outside neighbour in
+/// window order, the pixel whose height mirrors it across the crack
+/// ([`SELF`], [`LEFT`], [`RIGHT`], [`UP`] or [`DOWN`] of it). A straight
+/// stretch of outline is one run, whose correction is a vector loop.
 #[derive(Clone, Copy, Debug)]
 struct Edge {
     x: u32,
+    len: u16,
     n: u8,
     mirrors: [u8; 8],
 }
@@ -207,15 +210,38 @@ fn crop_row(
     } else {
         vec![false; w]
     };
-    let mut boundary = Vec::new();
-    for (x, (o, z)) in orow.iter_mut().zip(zrow.iter_mut()).enumerate() {
-        if !inside[y * w + x] {
-            *z = 0.0;
-            continue;
+    // A vector pass first: outside pixels and interior ones (all 3×3 inside),
+    // whose count is 0; `BOUNDARY` marks the rest, done one by one below.
+    const BOUNDARY: u8 = OUTSIDE - 1;
+    let mut interior = vec![false; w];
+    if w > 2 {
+        for (((d, &a), &b), &c) in interior[1..w - 1]
+            .iter_mut()
+            .zip(&vert[..w - 2])
+            .zip(&vert[1..w - 1])
+            .zip(&vert[2..])
+        {
+            *d = a & b & c;
         }
-        let interior = x > 0 && x + 1 < w && vert[x - 1] & vert[x] & vert[x + 1];
-        if interior {
-            *o = 0;
+    }
+    for (((o, z), &i), &interior) in orow
+        .iter_mut()
+        .zip(zrow.iter_mut())
+        .zip(row(y))
+        .zip(&interior)
+    {
+        *o = if !i {
+            OUTSIDE
+        } else if interior {
+            0
+        } else {
+            BOUNDARY
+        };
+        *z = if i { *z } else { 0.0 };
+    }
+    let mut boundary: Vec<Edge> = Vec::new();
+    for (x, o) in orow.iter_mut().enumerate() {
+        if *o != BOUNDARY {
             continue;
         }
         let (xi, yi) = (x as isize, y as isize);
@@ -245,11 +271,22 @@ fn crop_row(
             }
         }
         *o = c;
-        boundary.push(Edge {
-            x: x as u32,
-            n: c,
-            mirrors,
-        });
+        match boundary.last_mut() {
+            Some(e)
+                if e.x as usize + usize::from(e.len) == x
+                    && e.n == c
+                    && e.mirrors == mirrors
+                    && e.len < u16::MAX =>
+            {
+                e.len += 1;
+            }
+            _ => boundary.push(Edge {
+                x: x as u32,
+                len: 1,
+                n: c,
+                mirrors,
+            }),
+        }
     }
     boundary
 }
@@ -303,18 +340,48 @@ fn pass_row(
     // Outside neighbours counted 0 above; they are the mirrored heights, negated.
     // Heights are never negative, so the padding zeros change no sum.
     for e in edges {
-        let x = e.x as usize;
-        let left = if x > 0 { mid[x - 1] } else { 0.0 };
-        let right = mid.get(x + 1).copied().unwrap_or(0.0);
-        let v = [mid[x], left, right, up[x], down[x], 0.0];
-        let mut ghosts = v[usize::from(e.mirrors[0])];
-        for &m in &e.mirrors[1..usize::from(e.n)] {
-            ghosts += v[usize::from(m)];
+        let (x, len) = (e.x as usize, usize::from(e.len));
+        if len < RUN_VECTOR {
+            for x in x..x + len {
+                let left = if x > 0 { mid[x - 1] } else { 0.0 };
+                let right = mid.get(x + 1).copied().unwrap_or(0.0);
+                let v = [mid[x], left, right, up[x], down[x], 0.0];
+                let mut ghosts = v[usize::from(e.mirrors[0])];
+                for &m in &e.mirrors[1..usize::from(e.n)] {
+                    ghosts += v[usize::from(m)];
+                }
+                let d = &mut out[x];
+                *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+            }
+            continue;
         }
-        let d = &mut out[x];
-        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
+        // The same sums in the same order, a mirror at a time over the run
+        // (`vs` is free again). A run's mirrors are the same for all its
+        // pixels, so LEFT never occurs at column 0 nor RIGHT at the last.
+        let src = |m: u8| -> &[f32] {
+            match m {
+                LEFT => &mid[x - 1..x - 1 + len],
+                RIGHT => &mid[x + 1..x + 1 + len],
+                UP => &up[x..x + len],
+                DOWN => &down[x..x + len],
+                _ => &mid[x..x + len],
+            }
+        };
+        let ghosts = &mut vs[..len];
+        ghosts.copy_from_slice(src(e.mirrors[0]));
+        for &m in &e.mirrors[1..usize::from(e.n)] {
+            for (g, &v) in ghosts.iter_mut().zip(src(m)) {
+                *g += v;
+            }
+        }
+        for (d, &g) in out[x..x + len].iter_mut().zip(ghosts.iter()) {
+            *d = (*d - g * (1.0 / 9.0)).max(0.0);
+        }
     }
 }
+
+/// Runs of edges at least this long take the vector loop of [`pass_row`].
+const RUN_VECTOR: usize = 4;
 
 /// Scratch of one band of [`passes`]: per intermediate level three rows
 /// (a ring), the row sums, and a row of zeros.
@@ -536,7 +603,25 @@ fn restrict(crop: &Crop) -> Crop {
         .enumerate()
         .with_min_len(32)
         .for_each(|(cy, (irow, zrow))| {
-            for cx in 0..cw {
+            // Blocks wholly in the crop: the same sums with the pixels
+            // outside the segment added as +0 (which changes no sum that
+            // starts at +0 and adds non-negative heights).
+            let full = if 2 * cy + 1 < h { w / 2 } else { 0 };
+            let (r0, r1) = (2 * cy * w, (2 * cy + 1) * w);
+            for (cx, (ir, zr)) in irow[..full].iter_mut().zip(&mut zrow[..full]).enumerate() {
+                let idx = [r0 + 2 * cx, r0 + 2 * cx + 1, r1 + 2 * cx, r1 + 2 * cx + 1];
+                let (mut n_in, mut sum) = (0u32, 0f32);
+                for i in idx {
+                    let inside = crop.outside[i] != OUTSIDE;
+                    n_in += u32::from(inside);
+                    sum += if inside { crop.z[i] } else { 0.0 };
+                }
+                let tie_in = (cx + cy) % 2 == 0;
+                let keep = n_in > 2 || (n_in == 2 && tie_in);
+                *ir = keep;
+                *zr = if keep { sum / n_in as f32 } else { 0.0 };
+            }
+            for cx in full..cw {
                 let (mut n_in, mut sum) = (0u32, 0f32);
                 for y in 2 * cy..(2 * cy + 2).min(h) {
                     for x in 2 * cx..(2 * cx + 2).min(w) {
@@ -559,8 +644,13 @@ fn restrict(crop: &Crop) -> Crop {
 
 /// Bilinear interpolation of `coarse` at the fine pixel centres of `fine`,
 /// using only coarse pixels in the segment (weights renormalised; 0 when none).
+///
+/// Where all four taps are in the segment the weights sum to exactly 1, so a
+/// row's values come from a vector loop over its coarse columns (the same
+/// products and sums, in the same order); only pixels with a tap outside
+/// take the renormalised sum one by one.
 fn prolong(coarse: &Crop, fine: &mut Crop) {
-    let (w, h, cw, ch) = (fine.w, fine.h, coarse.w, coarse.h);
+    let (w, cw, ch) = (fine.w, coarse.w, coarse.h);
     // Fine index i sits at coarse coordinate (i + 0.5)/2 − 0.5.
     let taps = |i: usize, n: usize| -> [(usize, f32); 2] {
         let c = i / 2;
@@ -571,32 +661,74 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
         }
     };
     let (cz, co) = (&coarse.z, &coarse.outside);
+    let one_by_one = |x: usize, ty: &[(usize, f32); 2]| -> f32 {
+        let tx = taps(x, cw);
+        let (mut acc, mut wsum) = (0f32, 0f32);
+        for &(cy, wy) in ty {
+            for &(cx, wx) in &tx {
+                let j = cy * cw + cx;
+                if co[j] != OUTSIDE {
+                    acc += wy * wx * cz[j];
+                    wsum += wy * wx;
+                }
+            }
+        }
+        if wsum > 0.0 { acc / wsum } else { 0.0 }
+    };
+    // Per task: the two coarse rows padded by their edge values (column c − 1
+    // of the padded row is p[c]), their membership, and the even and odd
+    // fine columns' values.
+    let scratch = || {
+        (
+            vec![0f32; 2 * (cw + 2)],
+            vec![false; 2 * (cw + 2)],
+            vec![0f32; 2 * cw],
+        )
+    };
     fine.z
         .par_chunks_mut(w)
         .zip(fine.outside.par_chunks(w))
         .enumerate()
         .with_min_len(32)
-        .for_each(|(y, (zrow, orow))| {
+        .for_each_init(scratch, |(p, inn, v), (y, (zrow, orow))| {
             let ty = taps(y, ch);
+            for (k, &(cy, _)) in ty.iter().enumerate() {
+                let (row, orow) = (&cz[cy * cw..(cy + 1) * cw], &co[cy * cw..(cy + 1) * cw]);
+                let (pk, ik) = (
+                    &mut p[k * (cw + 2)..(k + 1) * (cw + 2)],
+                    &mut inn[k * (cw + 2)..(k + 1) * (cw + 2)],
+                );
+                pk[1..=cw].copy_from_slice(row);
+                (pk[0], pk[cw + 1]) = (row[0], row[cw - 1]);
+                for (i, &o) in ik[1..=cw].iter_mut().zip(orow) {
+                    *i = o != OUTSIDE;
+                }
+                (ik[0], ik[cw + 1]) = (ik[1], ik[cw]);
+            }
+            let (p0, p1) = p.split_at(cw + 2);
+            let (wy0, wy1) = (ty[0].1, ty[1].1);
+            let (a0, a1, b0, b1) = (wy0 * 0.25, wy0 * 0.75, wy1 * 0.25, wy1 * 0.75);
+            let (ev, od) = v.split_at_mut(cw);
+            for (c, (e, o)) in ev.iter_mut().zip(od.iter_mut()).enumerate() {
+                *e = (((0.0 + a0 * p0[c]) + a1 * p0[c + 1]) + b0 * p1[c]) + b1 * p1[c + 1];
+                *o = (((0.0 + a1 * p0[c + 1]) + a0 * p0[c + 2]) + b1 * p1[c + 1]) + b0 * p1[c + 2];
+            }
+            let (i0, i1) = inn.split_at(cw + 2);
             for (x, (z, &o)) in zrow.iter_mut().zip(orow).enumerate() {
                 if o == OUTSIDE {
                     continue;
                 }
-                let tx = taps(x, cw);
-                let (mut acc, mut wsum) = (0f32, 0f32);
-                for &(cy, wy) in &ty {
-                    for &(cx, wx) in &tx {
-                        let j = cy * cw + cx;
-                        if co[j] != OUTSIDE {
-                            acc += wy * wx * cz[j];
-                            wsum += wy * wx;
-                        }
-                    }
-                }
-                *z = if wsum > 0.0 { acc / wsum } else { 0.0 };
+                let (c, odd) = (x / 2, x % 2);
+                let all_in = i0[c + odd] & i0[c + odd + 1] & i1[c + odd] & i1[c + odd + 1];
+                *z = if !all_in {
+                    one_by_one(x, &ty)
+                } else if odd == 1 {
+                    od[c]
+                } else {
+                    ev[c]
+                };
             }
         });
-    let _ = h;
 }
 
 /// Expected pixel-passes of [`smooth_fast`] on a crop, for progress.
@@ -692,6 +824,40 @@ mod tests {
                 "{k} passes"
             );
         }
+    }
+
+    #[test]
+    fn runs_of_edges_give_the_bits_of_one_edge_at_a_time() {
+        // Straight and staircase outlines (long runs, short runs), a hole, the crop edge.
+        let (w, h) = (120, 90);
+        let inside: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let band = y > 5 && y < 80 && x + y / 3 > 10 && x < 110;
+                let hole = (x as f64 - 60.0).hypot(y as f64 - 40.0) < 12.0;
+                (band && !hole) || (y < 3 && x > 40)
+            })
+            .collect();
+        let z: Vec<f32> = (0..w * h).map(|i| 1.0 + (i % 29) as f32 * 0.05).collect();
+        let runs = Crop::new(w, h, &inside, z);
+        assert!(runs.edges.iter().any(|e| usize::from(e.len) >= RUN_VECTOR));
+        let mut single_edges = runs.clone();
+        single_edges.edges.clear();
+        single_edges.edge_rows = vec![0];
+        for r in 0..h {
+            let row = &runs.edges[runs.edge_rows[r] as usize..runs.edge_rows[r + 1] as usize];
+            for e in row {
+                for x in e.x..e.x + u32::from(e.len) {
+                    single_edges.edges.push(Edge { x, len: 1, ..*e });
+                }
+            }
+            single_edges.edge_rows.push(single_edges.edges.len() as u32);
+        }
+        let (mut a, mut b) = (vec![0f32; w * h], vec![0f32; w * h]);
+        single(&runs, &mut a, &mut Scratch::default());
+        single(&single_edges, &mut b, &mut Scratch::default());
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a.iter().any(|&v| v > 0.0));
     }
 
     #[test]
