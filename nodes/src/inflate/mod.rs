@@ -251,10 +251,10 @@ fn write(bands: &[Mutex<&mut [f32]>], w: usize, b: [usize; 4], crop: &Crop) {
             let (src, outside) = (&crop.z[r.clone()], &crop.outside[r]);
             let dst = &mut rows[(y - y0) * w + b[0]..(y - y0) * w + b[2]];
             for ((d, &v), &o) in dst.iter_mut().zip(src).zip(outside) {
-                if o != smooth::OUTSIDE {
-                    // The maximum itself maps to exactly 1.
-                    *d = if v == m { 1.0 } else { (v * inv).min(1.0) };
-                }
+                // The maximum itself maps to exactly 1. (A select, not a
+                // branch, so that the loop vectorises.)
+                let z = if v == m { 1.0 } else { (v * inv).min(1.0) };
+                *d = if o != smooth::OUTSIDE { z } else { *d };
             }
         }
     }
