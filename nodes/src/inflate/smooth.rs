@@ -860,6 +860,84 @@ mod tests {
         assert!(a.iter().any(|&v| v > 0.0));
     }
 
+    /// A wavy segment with a hole, cut by the crop's edges, and heights
+    /// that vary from pixel to pixel.
+    fn wavy_crop(w: usize, h: usize) -> Crop {
+        let inside: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let r = (x - 0.45 * w as f64).hypot(y - 0.5 * h as f64);
+                r < 0.5 * w as f64 + 4.0 * (x * 0.3).sin()
+                    && (x - 0.3 * w as f64).hypot(y - 0.4 * h as f64) > 5.0
+            })
+            .collect();
+        let z = (0..w * h).map(|i| 0.5 + (i % 23) as f32 * 0.07).collect();
+        Crop::new(w, h, &inside, z)
+    }
+
+    #[test]
+    fn restriction_and_prolongation_are_the_per_pixel_formulas_bit_for_bit() {
+        // Odd and even sizes: blocks cut by the crop edge, taps clamped at it.
+        for (w, h) in [(61, 47), (64, 40)] {
+            let fine = wavy_crop(w, h);
+            let coarse = restrict(&fine);
+            let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+            for cy in 0..ch {
+                for cx in 0..cw {
+                    let (mut n_in, mut sum) = (0u32, 0f32);
+                    for y in 2 * cy..(2 * cy + 2).min(h) {
+                        for x in 2 * cx..(2 * cx + 2).min(w) {
+                            if fine.outside[y * w + x] != OUTSIDE {
+                                n_in += 1;
+                                sum += fine.z[y * w + x];
+                            }
+                        }
+                    }
+                    let keep = n_in > 2 || (n_in == 2 && (cx + cy) % 2 == 0);
+                    let want = if keep { sum / n_in as f32 } else { 0.0 };
+                    let j = cy * cw + cx;
+                    assert_eq!(coarse.outside[j] != OUTSIDE, keep, "({cx}, {cy})");
+                    assert_eq!(coarse.z[j].to_bits(), want.to_bits(), "({cx}, {cy})");
+                }
+            }
+            let mut up = wavy_crop(w, h);
+            prolong(&coarse, &mut up);
+            let tap = |i: usize, n: usize| -> [(usize, f32); 2] {
+                let c = i / 2;
+                if i.is_multiple_of(2) {
+                    [(c.saturating_sub(1), 0.25), (c.min(n - 1), 0.75)]
+                } else {
+                    [(c.min(n - 1), 0.75), ((c + 1).min(n - 1), 0.25)]
+                }
+            };
+            let mut mixed = 0;
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    if up.outside[i] == OUTSIDE {
+                        assert_eq!(up.z[i].to_bits(), fine.z[i].to_bits());
+                        continue;
+                    }
+                    let (mut acc, mut wsum, mut n) = (0f32, 0f32, 0);
+                    for (cy, wy) in tap(y, ch) {
+                        for (cx, wx) in tap(x, cw) {
+                            let j = cy * cw + cx;
+                            if coarse.outside[j] != OUTSIDE {
+                                acc += wy * wx * coarse.z[j];
+                                wsum += wy * wx;
+                                n += 1;
+                            }
+                        }
+                    }
+                    mixed += usize::from(n < 4);
+                    let want = if wsum > 0.0 { acc / wsum } else { 0.0 };
+                    assert_eq!(up.z[i].to_bits(), want.to_bits(), "({x}, {y})");
+                }
+            }
+            assert!(mixed > 0, "the crop has pixels with a tap outside");
+        }
+    }
+
     #[test]
     fn restrict_keeps_an_even_boundary_and_breaks_ties_on_a_checkerboard() {
         // Left 3 columns in: coarse column 0 fully in, column 1 half in (ties).
