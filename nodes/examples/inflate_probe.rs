@@ -7,7 +7,7 @@
 use std::time::Instant;
 
 use rilievo_nodes::inflate::{
-    Crop, Meter, Method, bounding_boxes, edt, outline_mask, smooth_fast, z_rough_iterations,
+    Meter, Method, bounding_boxes, edt, outline_mask, smooth_fast, z_rough_iterations,
 };
 use rilievo_nodes::testing::peer_scene_labels;
 use rilievo_nodes::{CancelToken, EvalCtx, Limits};
@@ -115,22 +115,20 @@ fn main() {
                 let label = labels.segments[s].label;
                 let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
                 let mut inside = vec![false; cw * ch];
-                let mut z = vec![0f32; cw * ch];
                 let mut radius = 0f32;
                 for r in 0..ch {
                     let y = b[1] + r;
                     for c in 0..cw {
                         if labels.raster.row(y)[b[0] + c] == label {
                             inside[r * cw + c] = true;
-                            z[r * cw + c] = dist.row(y)[b[0] + c] + 0.5;
-                            radius = radius.max(z[r * cw + c]);
+                            radius = radius.max(dist.row(y)[b[0] + c] + 0.5);
                         }
                     }
                 }
-                let mut crop = Crop::new(cw, ch, &inside, z);
                 t_crops += ms(t);
+                // The smoothing, with the crop's own distance transform.
                 let t = Instant::now();
-                smooth_fast(&mut crop, n, radius, &meter).unwrap();
+                smooth_fast(cw, ch, &inside, n, &meter).unwrap();
                 let dt = ms(t);
                 t_smooth += dt;
                 per.push((dt, cw, ch, radius as usize));

@@ -56,7 +56,7 @@ pub fn edt(sources: &Raster<bool>) -> Raster<f32> {
     let mut out = Raster::filled(w, h, 0f32);
     out.par_rows_mut().for_each_init(
         || Envelope::new(w),
-        |e, (y, dst)| envelope(g.row(y), e, dst),
+        |e, (y, dst)| envelope(g.row(y), e, dst, FINE),
     );
     out
 }
@@ -72,39 +72,11 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
         return d;
     }
     let mut prev = vec![f32::INFINITY; w];
-    let none = vec![false; w];
-    // Per row: whether the pixel and its four neighbours are all inside.
-    let mut all = vec![false; w];
+    let mut src = vec![false; w];
     for (r, row) in d.chunks_exact_mut(w).enumerate() {
-        let mid = &inside[r * w..(r + 1) * w];
-        let up = if r > 0 {
-            &inside[(r - 1) * w..r * w]
-        } else {
-            &none
-        };
-        let down = if r + 1 < h {
-            &inside[(r + 1) * w..(r + 2) * w]
-        } else {
-            &none
-        };
-        all.fill(false);
-        if w > 2 {
-            let (l, m, rt) = (&mid[..w - 2], &mid[1..w - 1], &mid[2..]);
-            let (u, dn) = (&up[1..w - 1], &down[1..w - 1]);
-            for (((((a, &l), &m), &r), &u), &d) in all[1..w - 1]
-                .iter_mut()
-                .zip(l)
-                .zip(m)
-                .zip(rt)
-                .zip(u)
-                .zip(dn)
-            {
-                *a = l & m & r & u & d;
-            }
-        }
-        for (((v, p), &m), &a) in row.iter_mut().zip(prev.iter_mut()).zip(mid).zip(&all) {
-            // A source: inside, with a neighbour outside.
-            *v = if m & !a { 0.0 } else { *p + 1.0 };
+        sources_row(w, h, inside, r, &mut src);
+        for ((v, p), &s) in row.iter_mut().zip(prev.iter_mut()).zip(&src) {
+            *v = if s { 0.0 } else { *p + 1.0 };
             *p = *v;
         }
     }
@@ -120,7 +92,7 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
         for (g, &c) in g.iter_mut().zip(d.iter()) {
             *g = if c.is_finite() { c as u32 } else { u32::MAX };
         }
-        envelope(g, e, d);
+        envelope(g, e, d, FINE);
     };
     if w * h >= 1 << 16 {
         d.par_chunks_exact_mut(w)
@@ -133,6 +105,138 @@ pub(super) fn edt_crop(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
         }
     }
     d
+}
+
+/// The initial heights of a crop: inside the segment (`inside`), the
+/// distance to the crack, which lies half a pixel beyond the nearest outline
+/// pixel centre ([`edt_crop`] + ½); 0 outside. With the segment's inscribed
+/// radius, the largest of them (0 for an empty crop).
+pub(super) fn crack_distance(w: usize, h: usize, inside: &[bool]) -> (Vec<f32>, f32) {
+    let mut z = edt_crop(w, h, inside);
+    for (z, &i) in z.iter_mut().zip(inside) {
+        *z = if i { *z + 0.5 } else { 0.0 };
+    }
+    let radius = super::smooth::max_of(&z);
+    (z, radius)
+}
+
+/// Row `r`'s sources (`src`, `w` long): the pixels of `inside` with a
+/// 4-neighbour outside it or outside the `w × h` crop.
+fn sources_row(w: usize, h: usize, inside: &[bool], r: usize, src: &mut [bool]) {
+    let mid = &inside[r * w..(r + 1) * w];
+    let row = |rr: usize| &inside[rr * w..(rr + 1) * w];
+    // At the crop's edges every pixel inside is a source; elsewhere those
+    // whose four neighbours are not all inside.
+    src.copy_from_slice(mid);
+    if r == 0 || r + 1 == h || w <= 2 {
+        return;
+    }
+    let (up, down) = (row(r - 1), row(r + 1));
+    let (l, m, rt) = (&mid[..w - 2], &mid[1..w - 1], &mid[2..]);
+    for (((((s, &l), &m), &r), &u), &d) in src[1..w - 1]
+        .iter_mut()
+        .zip(l)
+        .zip(m)
+        .zip(rt)
+        .zip(&up[1..w - 1])
+        .zip(&down[1..w - 1])
+    {
+        *s = m & !(l & m & r & u & d);
+    }
+}
+
+/// Where [`envelope`]'s parabolas sit and where it is evaluated: the
+/// source column `q` at `step·q`, the output `x` at `a·x + b` (integers).
+#[derive(Clone, Copy)]
+struct Grid {
+    step: i64,
+    a: i64,
+    b: i64,
+}
+
+/// Pixel centres, evaluated at pixel centres.
+const FINE: Grid = Grid {
+    step: 1,
+    a: 1,
+    b: 0,
+};
+
+/// Pixel centres in doubled coordinates (`2q`), evaluated at the centres of
+/// pairs of pixels (`2x + ½`, doubled: `4x + 1`).
+const BLOCKS: Grid = Grid {
+    step: 2,
+    a: 4,
+    b: 1,
+};
+
+/// The crack distances of [`crack_distance`], taken at the centres of the
+/// crop's 2×2 blocks instead of its pixel centres: for block `(cx, cy)`,
+/// centred at `(2cx + ½, 2cy + ½)`, the exact distance to the nearest
+/// outline pixel centre, + ½; `⌈w/2⌉ × ⌈h/2⌉` values, in fine pixels, for
+/// every block (inside the segment or not). This is what the mean of the
+/// block's four crack distances approximates (exactly, along a straight
+/// outline), at about half the cost of the fine transform, and it follows
+/// the fine outline, not a coarse mask's staircase.
+pub(super) fn block_crack_distance(w: usize, h: usize, inside: &[bool]) -> Vec<f32> {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
+    // Per column, twice the vertical distance from each block row's centre
+    // (2cy + ½) to the nearest source: 2·min(up at row 2cy, down at row
+    // 2cy + 1) + 1, with `up`/`down` the distance to the nearest source at or
+    // above / at or below (u32::MAX: none).
+    let mut g = vec![u32::MAX; ch * w];
+    let mut src = vec![false; w];
+    let mut run = vec![u32::MAX; w];
+    for r in 0..h {
+        sources_row(w, h, inside, r, &mut src);
+        for (p, &s) in run.iter_mut().zip(&src) {
+            *p = if s { 0 } else { p.saturating_add(1) };
+        }
+        if r % 2 == 0 {
+            g[(r / 2) * w..(r / 2 + 1) * w].copy_from_slice(&run);
+        }
+    }
+    run.fill(u32::MAX);
+    for r in (0..h).rev() {
+        sources_row(w, h, inside, r, &mut src);
+        for (p, &s) in run.iter_mut().zip(&src) {
+            *p = if s { 0 } else { p.saturating_add(1) };
+        }
+        if r % 2 == 1 {
+            for (gv, &down) in g[(r / 2) * w..(r / 2 + 1) * w].iter_mut().zip(&run) {
+                *gv = (*gv).min(down);
+            }
+        }
+    }
+    for gv in &mut g {
+        *gv = if *gv == u32::MAX {
+            u32::MAX
+        } else {
+            2 * *gv + 1
+        };
+    }
+    let mut out = vec![0f32; cw * ch];
+    let row = |e: &mut Envelope, (gr, dst): (&[u32], &mut [f32])| {
+        envelope(gr, e, dst, BLOCKS);
+        for d in dst.iter_mut() {
+            // Doubled coordinates: half the distance, then the crack's ½.
+            *d = *d * 0.5 + 0.5;
+        }
+    };
+    if w * h >= 1 << 16 {
+        g.par_chunks_exact(w)
+            .zip(out.par_chunks_exact_mut(cw))
+            .with_min_len(8)
+            .for_each_init(|| Envelope::new(w), row);
+    } else {
+        let mut e = Envelope::new(w);
+        for pair in g.chunks_exact(w).zip(out.chunks_exact_mut(cw)) {
+            row(&mut e, pair);
+        }
+    }
+    out
 }
 
 /// Scratch of [`envelope`] for rows of `w` pixels.
@@ -155,7 +259,8 @@ impl Envelope {
     }
 }
 
-/// One row of the envelope: `dst[x] = √ min_q ((x − q)² + g[q]²)`.
+/// One row of the envelope: `dst[x] = √ min_q ((a·x + b − step·q)² + g[q]²)`
+/// (`grid`; `x − q` on [`FINE`]).
 ///
 /// Integer arithmetic throughout: the intersection of two parabolas is the
 /// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
@@ -164,7 +269,7 @@ impl Envelope {
     "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
     "x86_64+avx2+fma"
 ))]
-fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32]) {
+fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32], grid: Grid) {
     let Envelope { v, z, sq } = s;
     // v: the envelope's parabolas (apex q, g[q]² + q²); z: where each begins.
     let mut k = 0usize;
@@ -173,7 +278,7 @@ fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32]) {
         if gq == u32::MAX {
             continue;
         }
-        let (qi, gi) = (q as i64, i64::from(gq));
+        let (qi, gi) = (grid.step * q as i64, i64::from(gq));
         let fq = gi * gi + qi * qi;
         if count == 0 {
             v[0] = (qi, fq);
@@ -204,7 +309,7 @@ fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32]) {
     sq.resize(dst.len(), 0.0);
     let mut k = 0usize;
     for (x, d) in sq.iter_mut().enumerate() {
-        let xi = x as i64;
+        let xi = grid.a * x as i64 + grid.b;
         while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
             k += 1;
         }

@@ -162,6 +162,14 @@ pub fn bounding_boxes(labels: &Labels) -> Vec<Option<[usize; 4]>> {
 /// last pixel in the segment is such a pixel, and it is no farther from `p`
 /// than `q`. So this is [`edt`] of [`outline_mask`], restricted to the segment.
 fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
+    let inside = mask_of(labels, s, b);
+    let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
+    let (z, radius) = edt::crack_distance(cw, ch, &inside);
+    (Crop::new(cw, ch, &inside, z), radius)
+}
+
+/// Segment `s`'s membership on its bounding box `b`, row-major.
+fn mask_of(labels: &Labels, s: usize, b: [usize; 4]) -> Vec<bool> {
     let label = labels.segments[s].label;
     let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
     let mut inside = vec![false; cw * ch];
@@ -171,13 +179,7 @@ fn crop_of(labels: &Labels, s: usize, b: [usize; 4]) -> (Crop, f32) {
             *i = l == label;
         }
     }
-    let mut z = edt::edt_crop(cw, ch, &inside);
-    for (z, &i) in z.iter_mut().zip(&inside) {
-        // The crack lies half a pixel beyond the nearest outline pixel centre.
-        *z = if i { *z + 0.5 } else { 0.0 };
-    }
-    let radius = smooth::max_of(&z);
-    (Crop::new(cw, ch, &inside, z), radius)
+    inside
 }
 
 /// Z_rough with `iterations` 3×3 mean passes (or their fast equivalent).
@@ -216,11 +218,17 @@ pub fn z_rough_iterations(
             .enumerate()
             .filter_map(|(s, b)| b.map(|b| (s, b)))
             .try_for_each(|(s, b)| {
-                let (mut crop, radius) = crop_of(labels, s, b);
-                match method {
-                    Method::Fast => smooth_fast(&mut crop, iterations, radius, &meter)?,
-                    Method::Literal => smooth_literal(&mut crop, iterations, None, &meter)?,
-                }
+                let crop = match method {
+                    Method::Fast => {
+                        let (cw, ch) = (b[2] - b[0], b[3] - b[1]);
+                        smooth_fast(cw, ch, &mask_of(labels, s, b), iterations, &meter)?
+                    }
+                    Method::Literal => {
+                        let (mut crop, _) = crop_of(labels, s, b);
+                        smooth_literal(&mut crop, iterations, None, &meter)?;
+                        crop
+                    }
+                };
                 write(&bands, w, b, &crop);
                 Ok::<(), NodeError>(())
             })?;

@@ -742,7 +742,8 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
         + fast_cost(w.div_ceil(2), h.div_ceil(2), coarse_n, radius / 2.0)
 }
 
-/// The equivalent of `n` literal passes, coarse to fine.
+/// The equivalent of `n` literal passes, coarse to fine, on the segment
+/// `inside` of a `w × h` crop, from its distances to the crack.
 ///
 /// While the segment's inscribed `radius` (in this level's pixels) stays at
 /// least [`MIN_COARSE_RADIUS`] at the next coarser level and `n` is at least
@@ -750,26 +751,52 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
 /// where one pass spreads as far as four fine ones, run `(n − FINE)/4`
 /// passes there by this same method, interpolate back ([`prolong`]), and run
 /// the remaining `FINE_ITERATIONS` (+ rounding) passes literally so the
-/// boundary layer settles on the true outline. At the coarsest level the
-/// passes run literally, stopping early once 32 more passes change no
-/// height by more than 1e-6 of the maximum. A segment too small to coarsen
-/// runs literally (with that early stop) at full resolution. Cost: about
-/// `1.4·FINE_ITERATIONS` full-resolution passes however large `n` is (for
-/// segments large enough to coarsen). Tolerance, after per-segment
-/// normalisation, against the literal iteration: at most 0.05 anywhere and
-/// 0.003 on average. Tested (`inflate::tests`) on several scenes from
-/// 150 px to 1 MP and `n` from 60 to 4 000, observed up to 0.026 and 0.003;
-/// measured on the peer scene at 2736×1824 (`n` 1622: 0.044, 0.0016) and at
-/// 20 MP with the default smoothing (`n` 6488: 0.049, 0.0016). The worst
-/// pixels are in narrow segments whose coarsest level is 8–12 px in radius,
-/// where the coarse outline cannot follow the fine one to the pixel.
+/// boundary layer settles on the true outline. The first coarse level starts
+/// from the distances to the fine outline taken at its pixels' centres
+/// (`edt::block_crack_distance`), so a segment that coarsens never needs its
+/// full-resolution distance transform (the prolongation replaces the fine
+/// heights); deeper levels start from the mean of the level above. At the
+/// coarsest level the passes run literally, stopping early once 32 more
+/// passes change no height by more than 1e-6 of the maximum. A segment too
+/// small to coarsen runs literally (with that early stop) at full
+/// resolution. Cost: about `1.4·FINE_ITERATIONS` full-resolution passes
+/// however large `n` is (for segments large enough to coarsen). Tolerance,
+/// after per-segment normalisation, against the literal iteration: at most
+/// 0.05 anywhere and 0.003 on average. Tested (`inflate::tests`) on several
+/// scenes from 150 px to 1 MP and `n` from 60 to 4 000, observed up to 0.026
+/// and 0.003; measured on the peer scene at 2736×1824 (`n` 1622: 0.044,
+/// 0.0016) and at 20 MP with the default smoothing (`n` 6488: 0.049,
+/// 0.0016). The worst pixels are in narrow segments whose coarsest level is
+/// 8–12 px in radius, where the coarse outline cannot follow the fine one to
+/// the pixel.
 pub fn smooth_fast(
-    crop: &mut Crop,
+    w: usize,
+    h: usize,
+    inside: &[bool],
     n: usize,
-    radius: f32,
     meter: &Meter<'_>,
-) -> Result<(), NodeError> {
-    smooth_level(crop, n, radius, meter)
+) -> Result<Crop, NodeError> {
+    // A box less than 4·MIN_COARSE_RADIUS across holds no radius that coarsens.
+    if n >= DIRECT_BELOW && w.min(h) as f32 >= 4.0 * MIN_COARSE_RADIUS {
+        let mut crop = Crop::new(w, h, inside, vec![0.0; w * h]);
+        let mut coarse = restrict(&crop);
+        let blocks = super::edt::block_crack_distance(w, h, inside);
+        for ((z, &d), &o) in coarse.z.iter_mut().zip(&blocks).zip(&coarse.outside) {
+            *z = if o == OUTSIDE { 0.0 } else { d };
+        }
+        let radius = max_of(&coarse.z);
+        if radius >= 2.0 * MIN_COARSE_RADIUS {
+            let coarse_n = (n - FINE_ITERATIONS) / 4;
+            smooth_level(&mut coarse, coarse_n, radius / 2.0, meter)?;
+            prolong(&coarse, &mut crop);
+            smooth_literal(&mut crop, n - 4 * coarse_n, None, meter)?;
+            return Ok(crop);
+        }
+    }
+    let (z, radius) = super::edt::crack_distance(w, h, inside);
+    let mut crop = Crop::new(w, h, inside, z);
+    smooth_level(&mut crop, n, radius, meter)?;
+    Ok(crop)
 }
 
 /// One level of [`smooth_fast`].

@@ -374,3 +374,51 @@ fn two_pixel_thick_segments_end_on_the_parity_of_the_pass_count() {
         assert!(worst < 1e-4, "n = {n}: fast and literal differ by {worst}");
     }
 }
+
+#[test]
+fn block_distances_are_the_distances_from_the_block_centres_to_the_outline() {
+    // The crop's own outline pixels (those with a 4-neighbour outside the
+    // segment or the crop), brute force from each 2×2 block's centre.
+    for labels in [
+        crate::testing::peer_scene_labels(120, 90),
+        scene_with(81, 61, 0.12),
+        disk(41, 20.0, 20.0, 25.0),
+    ] {
+        for (s, b) in bounding_boxes(&labels).into_iter().enumerate() {
+            let Some(b) = b else { continue };
+            let inside = mask_of(&labels, s, b);
+            let (w, h) = (b[2] - b[0], b[3] - b[1]);
+            let at = |x: isize, y: isize| {
+                x >= 0
+                    && y >= 0
+                    && (x as usize) < w
+                    && (y as usize) < h
+                    && inside[y as usize * w + x as usize]
+            };
+            let outline: Vec<(f64, f64)> = (0..h as isize)
+                .flat_map(|y| (0..w as isize).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    at(x, y) && !(at(x - 1, y) && at(x + 1, y) && at(x, y - 1) && at(x, y + 1))
+                })
+                .map(|(x, y)| (x as f64, y as f64))
+                .collect();
+            let got = edt::block_crack_distance(w, h, &inside);
+            let cw = w.div_ceil(2);
+            assert_eq!(got.len(), cw * h.div_ceil(2));
+            for (i, &d) in got.iter().enumerate() {
+                let (cx, cy) = ((i % cw) as f64 * 2.0 + 0.5, (i / cw) as f64 * 2.0 + 0.5);
+                let want = outline
+                    .iter()
+                    .map(|&(x, y)| (x - cx).hypot(y - cy))
+                    .fold(f64::INFINITY, f64::min);
+                if want.is_finite() {
+                    assert!(
+                        (f64::from(d) - (want + 0.5)).abs() < 1e-5,
+                        "segment {s} block {i}: {d} against {}",
+                        want + 0.5
+                    );
+                }
+            }
+        }
+    }
+}
