@@ -186,24 +186,26 @@ pub(super) fn block_crack_distance(w: usize, h: usize, inside: &[bool]) -> Vec<f
     // (2cy + ½) to the nearest source: 2·min(up at row 2cy, down at row
     // 2cy + 1) + 1, with `up`/`down` the distance to the nearest source at or
     // above / at or below (u32::MAX: none).
-    let mut g = vec![u32::MAX; ch * w];
-    let mut src = vec![false; w];
-    let mut run = vec![u32::MAX; w];
-    for r in 0..h {
-        sources_row(w, h, inside, r, &mut src);
-        for (p, &s) in run.iter_mut().zip(&src) {
+    let mut src = vec![false; w * h];
+    for (r, row) in src.chunks_exact_mut(w).enumerate() {
+        sources_row(w, h, inside, r, row);
+    }
+    let advance = |run: &mut [u32], r: usize| {
+        for (p, &s) in run.iter_mut().zip(&src[r * w..(r + 1) * w]) {
             *p = if s { 0 } else { p.saturating_add(1) };
         }
+    };
+    let mut g = vec![u32::MAX; ch * w];
+    let mut run = vec![u32::MAX; w];
+    for r in 0..h {
+        advance(&mut run, r);
         if r % 2 == 0 {
             g[(r / 2) * w..(r / 2 + 1) * w].copy_from_slice(&run);
         }
     }
     run.fill(u32::MAX);
     for r in (0..h).rev() {
-        sources_row(w, h, inside, r, &mut src);
-        for (p, &s) in run.iter_mut().zip(&src) {
-            *p = if s { 0 } else { p.saturating_add(1) };
-        }
+        advance(&mut run, r);
         if r % 2 == 1 {
             for (gv, &down) in g[(r / 2) * w..(r / 2 + 1) * w].iter_mut().zip(&run) {
                 *gv = (*gv).min(down);

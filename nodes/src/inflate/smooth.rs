@@ -745,7 +745,7 @@ pub fn fast_cost(w: usize, h: usize, n: usize, radius: f32) -> f64 {
 /// The equivalent of `n` literal passes, coarse to fine, on the segment
 /// `inside` of a `w × h` crop, from its distances to the crack.
 ///
-/// While the segment's inscribed `radius` (in this level's pixels) stays at
+/// While the segment's inscribed radius (in each level's pixels) stays at
 /// least [`MIN_COARSE_RADIUS`] at the next coarser level and `n` is at least
 /// twice [`FINE_ITERATIONS`]: restrict to half resolution ([`restrict`]),
 /// where one pass spreads as far as four fine ones, run `(n − FINE)/4`
@@ -776,9 +776,9 @@ pub fn smooth_fast(
     n: usize,
     meter: &Meter<'_>,
 ) -> Result<Crop, NodeError> {
+    let mut crop = Crop::new(w, h, inside, vec![0.0; w * h]);
     // A box less than 4·MIN_COARSE_RADIUS across holds no radius that coarsens.
     if n >= DIRECT_BELOW && w.min(h) as f32 >= 4.0 * MIN_COARSE_RADIUS {
-        let mut crop = Crop::new(w, h, inside, vec![0.0; w * h]);
         let mut coarse = restrict(&crop);
         let blocks = super::edt::block_crack_distance(w, h, inside);
         for ((z, &d), &o) in coarse.z.iter_mut().zip(&blocks).zip(&coarse.outside) {
@@ -793,8 +793,9 @@ pub fn smooth_fast(
             return Ok(crop);
         }
     }
+    // The crop's heights at full resolution (0 outside, as `Crop::new` leaves them).
     let (z, radius) = super::edt::crack_distance(w, h, inside);
-    let mut crop = Crop::new(w, h, inside, z);
+    crop.z = z;
     smooth_level(&mut crop, n, radius, meter)?;
     Ok(crop)
 }
