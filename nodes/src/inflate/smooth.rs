@@ -24,8 +24,10 @@
 //! previous pass, and its edges only mirror pixels of those rows), so on
 //! large crops several passes stream through the rows together, each pass
 //! keeping a ring of three rows, in bands of rows computed in parallel
-//! ([`band`]); small crops, in cache anyway, run one pass at a time over each
-//! row's span of the segment ([`single`]). Both are compiled for AVX2 and
+//! ([`band`]); small crops, in cache anyway, run one pass at a time in a
+//! padded layout, so that a pass is two vector loops over the whole crop
+//! plus its boundary runs, not two per row ([`flat_pass`]: most small crops
+//! are a few rows of a floor tile). Both are compiled for AVX2 and
 //! AVX-512 too and picked at run time. Every variant does the same
 //! operations in the same order on every pixel, so the result is the same
 //! bit for bit whatever the split, the thread count or the vector width.
@@ -71,8 +73,6 @@ pub struct Crop {
     edges: Vec<Edge>,
     /// Row `y`'s edges are `edges[edge_rows[y]..edge_rows[y + 1]]`.
     edge_rows: Vec<u32>,
-    /// Per row, the columns from its first to past its last pixel in the segment.
-    spans: Vec<(u32, u32)>,
 }
 
 /// A run of `len` adjacent pixels of a row, from column `x`, each with the
@@ -114,14 +114,6 @@ impl Crop {
         for r in &rows {
             edge_rows.push(edge_rows[edge_rows.len() - 1] + r.len() as u32);
         }
-        let spans = inside
-            .chunks_exact(w.max(1))
-            .map(|row| {
-                let first = row.iter().position(|&i| i).unwrap_or(0);
-                let end = row.iter().rposition(|&i| i).map_or(0, |x| x + 1);
-                (first as u32, end.max(first) as u32)
-            })
-            .collect();
         Self {
             w,
             h,
@@ -129,7 +121,6 @@ impl Crop {
             outside,
             edges: rows.concat(),
             edge_rows,
-            spans,
         }
     }
 
@@ -142,14 +133,14 @@ impl Crop {
     pub fn max(&self) -> f32 {
         max_of(&self.z)
     }
+}
 
-    /// Divides by the maximum (when positive).
-    fn renormalise(&mut self) {
-        let m = self.max();
-        if m > 0.0 && m.is_finite() {
-            let inv = 1.0 / m;
-            self.z.iter_mut().for_each(|v| *v *= inv);
-        }
+/// Divides by the maximum (when positive).
+fn renormalise(z: &mut [f32]) {
+    let m = max_of(z);
+    if m > 0.0 && m.is_finite() {
+        let inv = 1.0 / m;
+        z.iter_mut().for_each(|v| *v *= inv);
     }
 }
 
@@ -337,6 +328,15 @@ fn pass_row(
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
+    correct_edges([up, mid, down], edges, vs, out);
+}
+
+/// Subtracts from `out` (a row of means that counted outside neighbours as
+/// 0) the heights those neighbours mirror, over `9`: the rest of a boundary
+/// pixel's mean. `rows` as in [`pass_row`]; `vs` is scratch of at least `w`.
+#[inline(always)]
+fn correct_edges(rows: [&[f32]; 3], edges: &[Edge], vs: &mut [f32], out: &mut [f32]) {
+    let [up, mid, down] = rows;
     // Outside neighbours counted 0 above; they are the mirrored heights, negated.
     // Heights are never negative, so the padding zeros change no sum.
     for e in edges {
@@ -452,56 +452,118 @@ fn fused(w: usize) -> usize {
     (1 + (1 << 17) / (3 * w.max(1))).clamp(2, 16)
 }
 
-/// One pass of a small crop (in cache anyway) from `crop.z` into `dst`.
+/// A small crop in a padded layout, for [`flat_pass`]: each row followed by
+/// one zero column (which is also the next row's left neighbour), a zero
+/// row above and below and one zero at either end, so that a pass over the
+/// whole crop is one pair of vector loops instead of a pair per row.
+/// Pixel `(x, y)` is at `s + 1 + y·s + x` with `s = w + 1`.
+struct Flat {
+    s: usize,
+    /// [`Crop::outside`] in this layout ([`OUTSIDE`] on the padding).
+    outside: Vec<u8>,
+}
+
+impl Flat {
+    fn new(crop: &Crop) -> Self {
+        let mut flat = Self {
+            s: crop.w + 1,
+            outside: Vec::new(),
+        };
+        flat.outside = vec![OUTSIDE; flat.len(crop.h)];
+        for (y, row) in crop.outside.chunks_exact(crop.w).enumerate() {
+            let at = flat.at(0, y);
+            flat.outside[at..at + crop.w].copy_from_slice(row);
+        }
+        flat
+    }
+
+    fn len(&self, h: usize) -> usize {
+        (h + 2) * self.s + 2
+    }
+
+    fn at(&self, x: usize, y: usize) -> usize {
+        self.s + 1 + y * self.s + x
+    }
+
+    /// `z` (row-major, `w` wide) in this layout.
+    fn pad(&self, z: &[f32], h: usize) -> Vec<f32> {
+        let w = self.s - 1;
+        let mut out = vec![0f32; self.len(h)];
+        for (y, row) in z.chunks_exact(w).enumerate() {
+            let at = self.at(0, y);
+            out[at..at + w].copy_from_slice(row);
+        }
+        out
+    }
+
+    /// The inverse of [`Flat::pad`].
+    fn unpad(&self, padded: &[f32], z: &mut [f32]) {
+        let w = self.s - 1;
+        for (y, row) in z.chunks_exact_mut(w).enumerate() {
+            let at = self.at(0, y);
+            row.copy_from_slice(&padded[at..at + w]);
+        }
+    }
+}
+
+/// One pass of a small crop (in cache anyway) from `src` into `dst`, both in
+/// `flat`'s layout: the sums of [`pass_row`] in the same order, so the same
+/// bits, with the column sums and means of all rows in one loop each.
 #[multiversion::multiversion(targets(
     "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
     "x86_64+avx2+fma"
 ))]
-fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
-    let (w, h) = (crop.w, crop.h);
-    s.vs.resize(w + 2, 0.0);
-    s.zeros.resize(w, 0.0);
-    let src = &crop.z;
-    for (r, out) in dst.chunks_exact_mut(w).enumerate() {
-        let up = if r > 0 {
-            &src[(r - 1) * w..r * w]
-        } else {
-            &s.zeros[..]
-        };
-        let down = if r + 1 < h {
-            &src[(r + 1) * w..(r + 2) * w]
-        } else {
-            &s.zeros[..]
-        };
-        let edges = &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
-        let rows = [up, &src[r * w..(r + 1) * w], down];
-        let (x0, x1) = crop.spans[r];
-        pass_row(
-            rows,
-            (x0 as usize, x1 as usize),
-            &crop.outside[r * w..(r + 1) * w],
-            edges,
-            &mut s.vs,
-            out,
-        );
+fn flat_pass(crop: &Crop, flat: &Flat, src: &[f32], dst: &mut [f32], vs: &mut Vec<f32>) {
+    let (w, h, s) = (crop.w, crop.h, flat.s);
+    let (first, n) = (flat.at(0, 0), h * s);
+    // vs[j]: the column sum at `first − 1 + j` (0 on the padding columns).
+    vs.resize(n + 2, 0.0);
+    let lo = first - 1;
+    for (((v, &m), &u), &d) in vs
+        .iter_mut()
+        .zip(&src[lo..])
+        .zip(&src[lo - s..])
+        .zip(&src[lo + s..])
+    {
+        *v = (m + u) + d;
+    }
+    for ((((d, &l), &m), &r), &o) in dst[first..first + n]
+        .iter_mut()
+        .zip(&vs[..])
+        .zip(&vs[1..])
+        .zip(&vs[2..])
+        .zip(&flat.outside[first..first + n])
+    {
+        let mean = (l + m + r) * (1.0 / 9.0);
+        *d = if o == OUTSIDE { 0.0 } else { mean };
+    }
+    for y in 0..h {
+        let at = flat.at(0, y);
+        let edges = &crop.edges[crop.edge_rows[y] as usize..crop.edge_rows[y + 1] as usize];
+        let rows = [
+            &src[at - s..at - s + w],
+            &src[at..at + w],
+            &src[at + s..at + s + w],
+        ];
+        correct_edges(rows, edges, vs, &mut dst[at..at + w]);
     }
 }
 
-/// Crops with fewer pixels run one pass at a time ([`single`]).
+/// Crops with fewer pixels run one pass at a time ([`flat_pass`]).
 const SMALL_PIXELS: usize = 1 << 15;
 
-/// `k` passes from `crop.z` into `dst`, in parallel bands on large crops.
-fn passes(crop: &Crop, k: usize, dst: &mut [f32]) {
+/// `k` passes from `src` into `dst`, in parallel bands on large crops.
+fn passes(crop: &Crop, src: &[f32], k: usize, dst: &mut [f32]) {
     let w = crop.w;
     if crop.w * crop.h >= PAR_PIXELS {
         let rows = BAND_ROWS.max(4 * k);
         dst.par_chunks_mut(rows * w)
             .enumerate()
             .for_each_init(Scratch::default, |s, (b, d)| {
-                band(crop, &crop.z, k, b * rows, d, s);
+                band(crop, src, k, b * rows, d, s);
             });
     } else {
-        band(crop, &crop.z, k, 0, dst, &mut Scratch::default());
+        band(crop, src, k, 0, dst, &mut Scratch::default());
     }
 }
 
@@ -540,49 +602,71 @@ pub fn smooth_literal(
     if n == 0 || crop.z.is_empty() {
         return Ok(());
     }
-    crop.renormalise();
-    let mut buf = crop.z.clone();
-    let mut scratch = Scratch::default();
-    let mut last = converge.map(|_| crop.z.clone());
     let area = (crop.w * crop.h) as u64;
-    // Up to `k` passes from `crop.z` (swapped back in); returns how many ran.
-    let mut run = |crop: &mut Crop, k: usize| {
-        let k = if crop.w * crop.h < SMALL_PIXELS {
-            single(crop, &mut buf, &mut scratch);
+    if crop.w * crop.h < SMALL_PIXELS {
+        // One pass at a time over the padded layout.
+        let flat = Flat::new(crop);
+        let mut z = flat.pad(&crop.z, crop.h);
+        let mut buf = z.clone();
+        let mut vs = Vec::new();
+        iterate(&mut z, n, converge, area, meter, |z, _| {
+            flat_pass(crop, &flat, z, &mut buf, &mut vs);
+            std::mem::swap(z, &mut buf);
             1
-        } else {
+        })?;
+        flat.unpad(&z, &mut crop.z);
+    } else {
+        let mut z = std::mem::take(&mut crop.z);
+        let mut buf = z.clone();
+        iterate(&mut z, n, converge, area, meter, |z, k| {
             let k = fused(crop.w).min(k);
-            passes(crop, k, &mut buf);
+            passes(crop, z, k, &mut buf);
+            std::mem::swap(z, &mut buf);
             k
-        };
-        std::mem::swap(&mut crop.z, &mut buf);
-        k
-    };
+        })?;
+        crop.z = z;
+    }
+    Ok(())
+}
+
+/// The loop of [`smooth_literal`] over the heights `z` (in whichever layout
+/// `run` passes over; zero wherever they are not the segment's): `run(z, k)`
+/// runs up to `k` passes in place and returns how many it ran.
+fn iterate(
+    z: &mut Vec<f32>,
+    n: usize,
+    converge: Option<f32>,
+    area: u64,
+    meter: &Meter<'_>,
+    mut run: impl FnMut(&mut Vec<f32>, usize) -> usize,
+) -> Result<(), NodeError> {
+    renormalise(z);
+    let mut last = converge.map(|_| z.clone());
     let mut i = 0;
     while i < n {
         let step = RENORMALISE_EVERY.min(n - i);
         let mut done = 0;
         while done < step {
-            done += run(crop, step - done);
+            done += run(z, step - done);
         }
         i += step;
-        crop.renormalise();
+        renormalise(z);
         meter.add(area * step as u64)?;
         if let (Some(tol), Some(prev)) = (converge, last.as_mut()) {
-            let change = max_with(prev, &crop.z, |a, b| (a - b).abs());
+            let change = max_with(prev, z, |a, b| (a - b).abs());
             if change <= tol {
                 // Converged over an even number of passes, but a segment
                 // two pixels thick is bipartite (each row is computed from
                 // the other only), so its heights alternate between two
                 // shapes pass by pass: land on the parity of `n`.
                 if (n - i) % 2 == 1 {
-                    run(crop, 1);
-                    crop.renormalise();
+                    run(z, 1);
+                    renormalise(z);
                 }
                 meter.add(area * (n - i) as u64)?;
                 break;
             }
-            prev.copy_from_slice(&crop.z);
+            prev.copy_from_slice(z);
         }
     }
     Ok(())
@@ -822,6 +906,38 @@ fn smooth_level(
 mod tests {
     use super::*;
 
+    /// One pass of a crop from `crop.z` into `dst`, row by row over each row's
+    /// span: the reference [`flat_pass`] and [`passes`] are tested against.
+    fn single(crop: &Crop, dst: &mut [f32], s: &mut Scratch) {
+        let (w, h) = (crop.w, crop.h);
+        s.vs.resize(w + 2, 0.0);
+        s.zeros.resize(w, 0.0);
+        let src = &crop.z;
+        for (r, out) in dst.chunks_exact_mut(w).enumerate() {
+            let up = if r > 0 {
+                &src[(r - 1) * w..r * w]
+            } else {
+                &s.zeros[..]
+            };
+            let down = if r + 1 < h {
+                &src[(r + 1) * w..(r + 2) * w]
+            } else {
+                &s.zeros[..]
+            };
+            let edges = &crop.edges[crop.edge_rows[r] as usize..crop.edge_rows[r + 1] as usize];
+            let rows = [up, &src[r * w..(r + 1) * w], down];
+            // The columns from the row's first to past its last pixel in the segment.
+            let orow = &crop.outside[r * w..(r + 1) * w];
+            let x0 = orow.iter().position(|&o| o != OUTSIDE).unwrap_or(0);
+            let x1 = orow
+                .iter()
+                .rposition(|&o| o != OUTSIDE)
+                .map_or(0, |x| x + 1)
+                .max(x0);
+            pass_row(rows, (x0, x1), orow, edges, &mut s.vs, out);
+        }
+    }
+
     #[test]
     fn fused_banded_passes_equal_single_passes_bit_for_bit() {
         // Large enough for parallel bands; a wavy outline with holes.
@@ -844,13 +960,57 @@ mod tests {
                 std::mem::swap(&mut want.z, &mut buf);
             }
             let mut got = vec![0f32; w * h];
-            passes(&crop, k, &mut got);
+            passes(&crop, &crop.z, k, &mut got);
             assert!(
                 got.iter()
                     .zip(&want.z)
                     .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "{k} passes"
             );
+        }
+    }
+
+    #[test]
+    fn padded_passes_equal_row_by_row_passes_bit_for_bit() {
+        // Odd and even widths, the segment cut by every crop edge, holes,
+        // a one-row crop and a one-column crop.
+        let crops = [
+            wavy_crop(61, 47),
+            wavy_crop(64, 40),
+            Crop::new(9, 1, &[true; 9], vec![1.0; 9]),
+            Crop::new(1, 7, &[true; 7], (0..7).map(|i| i as f32).collect()),
+        ];
+        for crop in crops {
+            let (w, h) = (crop.w, crop.h);
+            let flat = Flat::new(&crop);
+            let (mut want, mut buf) = (crop.clone(), crop.z.clone());
+            let mut z = flat.pad(&crop.z, h);
+            let (mut zbuf, mut vs) = (z.clone(), Vec::new());
+            for pass in 0..5 {
+                single(&want, &mut buf, &mut Scratch::default());
+                std::mem::swap(&mut want.z, &mut buf);
+                flat_pass(&crop, &flat, &z, &mut zbuf, &mut vs);
+                std::mem::swap(&mut z, &mut zbuf);
+                let mut got = vec![f32::NAN; w * h];
+                flat.unpad(&z, &mut got);
+                assert!(
+                    got.iter()
+                        .zip(&want.z)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{w}×{h}, pass {pass}"
+                );
+                // The padding stays zero, as the next pass needs.
+                let mut pixel = vec![false; z.len()];
+                for y in 0..h {
+                    for x in 0..w {
+                        pixel[flat.at(x, y)] = true;
+                    }
+                }
+                assert!(
+                    z.iter().zip(&pixel).all(|(&v, &p)| p || v == 0.0),
+                    "{w}×{h}, pass {pass}: padding"
+                );
+            }
         }
     }
 
