@@ -231,8 +231,21 @@ fn crop_row(
         *z = if i { *z } else { 0.0 };
     }
     let mut boundary: Vec<Edge> = Vec::new();
-    for (x, o) in orow.iter_mut().enumerate() {
+    let mut x = 0;
+    while x < w {
+        // Most pixels are not boundary pixels: skip them 32 at a time.
+        if x + 32 <= w
+            && orow[x..x + 32]
+                .iter()
+                .fold(0u8, |a, &o| a | u8::from(o == BOUNDARY))
+                == 0
+        {
+            x += 32;
+            continue;
+        }
+        let o = &mut orow[x];
         if *o != BOUNDARY {
+            x += 1;
             continue;
         }
         let (xi, yi) = (x as isize, y as isize);
@@ -278,6 +291,7 @@ fn crop_row(
                 mirrors,
             }),
         }
+        x += 1;
     }
     boundary
 }
@@ -767,6 +781,7 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
             vec![0f32; 2 * (cw + 2)],
             vec![false; 2 * (cw + 2)],
             vec![0f32; 2 * cw],
+            vec![false; cw + 1],
         )
     };
     fine.z
@@ -774,7 +789,7 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
         .zip(fine.outside.par_chunks(w))
         .enumerate()
         .with_min_len(32)
-        .for_each_init(scratch, |(p, inn, v), (y, (zrow, orow))| {
+        .for_each_init(scratch, |(p, inn, v, q), (y, (zrow, orow))| {
             let ty = taps(y, ch);
             for (k, &(cy, _)) in ty.iter().enumerate() {
                 let (row, orow) = (&cz[cy * cw..(cy + 1) * cw], &co[cy * cw..(cy + 1) * cw]);
@@ -797,20 +812,29 @@ fn prolong(coarse: &Crop, fine: &mut Crop) {
                 *e = (((0.0 + a0 * p0[c]) + a1 * p0[c + 1]) + b0 * p1[c]) + b1 * p1[c + 1];
                 *o = (((0.0 + a1 * p0[c + 1]) + a0 * p0[c + 2]) + b1 * p1[c + 1]) + b0 * p1[c + 2];
             }
+            // q[j]: the four taps of padded columns j, j + 1 all in the
+            // segment, which is fine column x's test for j = (x + 1) / 2.
             let (i0, i1) = inn.split_at(cw + 2);
-            for (x, (z, &o)) in zrow.iter_mut().zip(orow).enumerate() {
-                if o == OUTSIDE {
-                    continue;
+            for (j, qj) in q.iter_mut().enumerate() {
+                *qj = i0[j] & i0[j + 1] & i1[j] & i1[j + 1];
+            }
+            // Every pixel in the segment from the vector values first ...
+            for ((zp, op), (&e, &o)) in zrow
+                .chunks_mut(2)
+                .zip(orow.chunks(2))
+                .zip(ev.iter().zip(od.iter()))
+            {
+                for ((z, &out), v) in zp.iter_mut().zip(op).zip([e, o]) {
+                    *z = if out == OUTSIDE { *z } else { v };
                 }
-                let (c, odd) = (x / 2, x % 2);
-                let all_in = i0[c + odd] & i0[c + odd + 1] & i1[c + odd] & i1[c + odd + 1];
-                *z = if !all_in {
-                    one_by_one(x, &ty)
-                } else if odd == 1 {
-                    od[c]
-                } else {
-                    ev[c]
-                };
+            }
+            // ... then those with a tap outside, one by one.
+            for (j, _) in q.iter().enumerate().filter(|(_, q)| !**q) {
+                for x in [(2 * j).wrapping_sub(1), 2 * j] {
+                    if x < w && orow[x] != OUTSIDE {
+                        zrow[x] = one_by_one(x, &ty);
+                    }
+                }
             }
         });
 }
