@@ -689,8 +689,9 @@ fn iterate(
 /// Half resolution: a coarse pixel belongs to the segment when most of its
 /// fine pixels do (ties: on a checkerboard of coarse pixels, so a boundary
 /// through the middle of a row of blocks is neither eroded nor dilated on
-/// average); it holds the mean height of its fine pixels in the segment.
-fn restrict(crop: &Crop) -> Crop {
+/// average); it holds the mean height of its fine pixels in the segment
+/// (with `HEIGHTS`; without, 0, for a caller that sets its own).
+fn restrict<const HEIGHTS: bool>(crop: &Crop) -> Crop {
     let (w, h) = (crop.w, crop.h);
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
     let mut inside = vec![false; cw * ch];
@@ -717,7 +718,9 @@ fn restrict(crop: &Crop) -> Crop {
                 let tie_in = (cx + cy) % 2 == 0;
                 let keep = n_in > 2 || (n_in == 2 && tie_in);
                 *ir = keep;
-                *zr = if keep { sum / n_in as f32 } else { 0.0 };
+                if HEIGHTS {
+                    *zr = if keep { sum / n_in as f32 } else { 0.0 };
+                }
             }
             for cx in full..cw {
                 let (mut n_in, mut sum) = (0u32, 0f32);
@@ -733,7 +736,9 @@ fn restrict(crop: &Crop) -> Crop {
                 let tie_in = (cx + cy) % 2 == 0;
                 if n_in > 2 || (n_in == 2 && tie_in) {
                     irow[cx] = true;
-                    zrow[cx] = sum / n_in as f32;
+                    if HEIGHTS {
+                        zrow[cx] = sum / n_in as f32;
+                    }
                 }
             }
         });
@@ -887,7 +892,9 @@ pub fn smooth_fast(
     let mut crop = Crop::new(w, h, inside, vec![0.0; w * h]);
     // A box less than 4·MIN_COARSE_RADIUS across holds no radius that coarsens.
     if n >= DIRECT_BELOW && w.min(h) as f32 >= 4.0 * MIN_COARSE_RADIUS {
-        let mut coarse = restrict(&crop);
+        // The fine heights are not known yet (and not needed): the coarse
+        // ones are the block distances.
+        let mut coarse = restrict::<false>(&crop);
         let blocks = super::edt::block_crack_distance(w, h, inside);
         for ((z, &d), &o) in coarse.z.iter_mut().zip(&blocks).zip(&coarse.outside) {
             *z = if o == OUTSIDE { 0.0 } else { d };
@@ -920,7 +927,7 @@ fn smooth_level(
     }
     let coarse_n = (n - FINE_ITERATIONS) / 4;
     let fine_n = n - 4 * coarse_n;
-    let mut coarse = restrict(crop);
+    let mut coarse = restrict::<true>(crop);
     smooth_level(&mut coarse, coarse_n, radius / 2.0, meter)?;
     prolong(&coarse, crop);
     smooth_literal(crop, fine_n, None, meter)
@@ -1092,7 +1099,7 @@ mod tests {
         // Odd and even sizes: blocks cut by the crop edge, taps clamped at it.
         for (w, h) in [(61, 47), (64, 40)] {
             let fine = wavy_crop(w, h);
-            let coarse = restrict(&fine);
+            let coarse = restrict::<true>(&fine);
             let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
             for cy in 0..ch {
                 for cx in 0..cw {
@@ -1155,7 +1162,7 @@ mod tests {
         // Left 3 columns in: coarse column 0 fully in, column 1 half in (ties).
         let (w, h) = (4, 4);
         let inside: Vec<bool> = (0..16).map(|i| i % 4 < 3).collect();
-        let c = restrict(&Crop::new(w, h, &inside, vec![1.0; 16]));
+        let c = restrict::<true>(&Crop::new(w, h, &inside, vec![1.0; 16]));
         let got: Vec<bool> = c.inside();
         assert_eq!(got, vec![true, false, true, true]);
     }
