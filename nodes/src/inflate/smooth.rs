@@ -369,28 +369,36 @@ fn correct_edges(rows: [&[f32]; 3], edges: &[Edge], vs: &mut [f32], out: &mut [f
             }
             continue;
         }
-        // The same sums in the same order, a mirror at a time over the run
-        // (`vs` is free again). A run's mirrors are the same for all its
-        // pixels, so LEFT never occurs at column 0 nor RIGHT at the last.
-        let src = |m: u8| -> &[f32] {
-            match m {
-                LEFT => &mid[x - 1..x - 1 + len],
-                RIGHT => &mid[x + 1..x + 1 + len],
-                UP => &up[x..x + len],
-                DOWN => &down[x..x + len],
-                _ => &mid[x..x + len],
-            }
-        };
-        let ghosts = &mut vs[..len];
-        ghosts.copy_from_slice(src(e.mirrors[0]));
-        for &m in &e.mirrors[1..usize::from(e.n)] {
-            for (g, &v) in ghosts.iter_mut().zip(src(m)) {
-                *g += v;
-            }
+        correct_run(rows, e, vs, out);
+    }
+}
+
+/// [`correct_edges`] of one run of at least [`RUN_VECTOR`] pixels: the same
+/// sums in the same order, a mirror at a time over the run (`vs` is
+/// scratch). A run's mirrors are the same for all its pixels, so LEFT
+/// never occurs at column 0 nor RIGHT at the last.
+#[inline(always)]
+fn correct_run(rows: [&[f32]; 3], e: &Edge, vs: &mut [f32], out: &mut [f32]) {
+    let [up, mid, down] = rows;
+    let (x, len) = (e.x as usize, usize::from(e.len));
+    let src = |m: u8| -> &[f32] {
+        match m {
+            LEFT => &mid[x - 1..x - 1 + len],
+            RIGHT => &mid[x + 1..x + 1 + len],
+            UP => &up[x..x + len],
+            DOWN => &down[x..x + len],
+            _ => &mid[x..x + len],
         }
-        for (d, &g) in out[x..x + len].iter_mut().zip(ghosts.iter()) {
-            *d = (*d - g * (1.0 / 9.0)).max(0.0);
+    };
+    let ghosts = &mut vs[..len];
+    ghosts.copy_from_slice(src(e.mirrors[0]));
+    for &m in &e.mirrors[1..usize::from(e.n)] {
+        for (g, &v) in ghosts.iter_mut().zip(src(m)) {
+            *g += v;
         }
+    }
+    for (d, &g) in out[x..x + len].iter_mut().zip(ghosts.iter()) {
+        *d = (*d - g * (1.0 / 9.0)).max(0.0);
     }
 }
 
@@ -475,18 +483,42 @@ struct Flat {
     s: usize,
     /// [`Crop::outside`] in this layout ([`OUTSIDE`] on the padding).
     outside: Vec<u8>,
+    /// The runs of at least [`RUN_VECTOR`] pixels, with their rows.
+    runs: Vec<(u32, Edge)>,
+    /// The pixels of the shorter runs one by one: index in this layout,
+    /// mirror count and mirrors as offsets in this layout, window order.
+    pixels: Vec<(u32, u8, [i32; 8])>,
 }
 
 impl Flat {
     fn new(crop: &Crop) -> Self {
+        let s = crop.w + 1;
         let mut flat = Self {
-            s: crop.w + 1,
+            s,
             outside: Vec::new(),
+            runs: Vec::new(),
+            pixels: Vec::new(),
         };
         flat.outside = vec![OUTSIDE; flat.len(crop.h)];
         for (y, row) in crop.outside.chunks_exact(crop.w).enumerate() {
             let at = flat.at(0, y);
             flat.outside[at..at + crop.w].copy_from_slice(row);
+        }
+        // A mirror's offset: the padding holds the zeros that `pass_row`
+        // takes beyond the crop.
+        let si = s as i32;
+        let offset = |m: u8| [0, -1, 1, -si, si, 0][usize::from(m)];
+        for y in 0..crop.h {
+            for e in &crop.edges[crop.edge_rows[y] as usize..crop.edge_rows[y + 1] as usize] {
+                if usize::from(e.len) >= RUN_VECTOR {
+                    flat.runs.push((y as u32, *e));
+                    continue;
+                }
+                let offsets = e.mirrors.map(offset);
+                for x in e.x as usize..e.x as usize + usize::from(e.len) {
+                    flat.pixels.push((flat.at(x, y) as u32, e.n, offsets));
+                }
+            }
         }
         flat
     }
@@ -551,15 +583,26 @@ fn flat_pass(crop: &Crop, flat: &Flat, src: &[f32], dst: &mut [f32], vs: &mut Ve
         let mean = (l + m + r) * (1.0 / 9.0);
         *d = if o == OUTSIDE { 0.0 } else { mean };
     }
-    for y in 0..h {
-        let at = flat.at(0, y);
-        let edges = &crop.edges[crop.edge_rows[y] as usize..crop.edge_rows[y + 1] as usize];
+    // The boundary corrections of `correct_edges`, the same sums in the
+    // same order: the long runs a vector at a time, the rest one by one.
+    for (y, e) in &flat.runs {
+        let at = flat.at(0, *y as usize);
         let rows = [
             &src[at - s..at - s + w],
             &src[at..at + w],
             &src[at + s..at + s + w],
         ];
-        correct_edges(rows, edges, vs, &mut dst[at..at + w]);
+        correct_run(rows, e, vs, &mut dst[at..at + w]);
+    }
+    for &(p, n, offsets) in &flat.pixels {
+        let p = p as usize;
+        let at = |k: usize| src[p.wrapping_add_signed(offsets[k] as isize)];
+        let mut ghosts = at(0);
+        for k in 1..usize::from(n) {
+            ghosts += at(k);
+        }
+        let d = &mut dst[p];
+        *d = (*d - ghosts * (1.0 / 9.0)).max(0.0);
     }
 }
 
