@@ -215,12 +215,7 @@ fn crop_row(
             *d = a & b & c;
         }
     }
-    for (((o, z), &i), &interior) in orow
-        .iter_mut()
-        .zip(zrow.iter_mut())
-        .zip(row(y))
-        .zip(&interior)
-    {
+    for ((o, &i), &interior) in orow.iter_mut().zip(row(y)).zip(&interior) {
         *o = if !i {
             OUTSIDE
         } else if interior {
@@ -228,6 +223,8 @@ fn crop_row(
         } else {
             BOUNDARY
         };
+    }
+    for (z, &i) in zrow.iter_mut().zip(row(y)) {
         *z = if i { *z } else { 0.0 };
     }
     let mut boundary: Vec<Edge> = Vec::new();
@@ -750,13 +747,25 @@ fn restrict<const HEIGHTS: bool>(crop: &Crop) -> Crop {
             // starts at +0 and adds non-negative heights).
             let full = if 2 * cy + 1 < h { w / 2 } else { 0 };
             let (r0, r1) = (2 * cy * w, (2 * cy + 1) * w);
-            for (cx, (ir, zr)) in irow[..full].iter_mut().zip(&mut zrow[..full]).enumerate() {
-                let idx = [r0 + 2 * cx, r0 + 2 * cx + 1, r1 + 2 * cx, r1 + 2 * cx + 1];
+            let pairs = |r: usize| crop.outside[r..r + 2 * full].chunks_exact(2);
+            let zpairs = |r: usize| crop.z[r..r + 2 * full].chunks_exact(2);
+            let blocks = (pairs(r0).zip(pairs(r1))).zip(zpairs(r0).zip(zpairs(r1)));
+            for (cx, ((ir, zr), ((o0, o1), (z0, z1)))) in irow[..full]
+                .iter_mut()
+                .zip(&mut zrow[..full])
+                .zip(blocks)
+                .enumerate()
+            {
                 let (mut n_in, mut sum) = (0u32, 0f32);
-                for i in idx {
-                    let inside = crop.outside[i] != OUTSIDE;
+                for (o, z) in [
+                    (o0[0], z0[0]),
+                    (o0[1], z0[1]),
+                    (o1[0], z1[0]),
+                    (o1[1], z1[1]),
+                ] {
+                    let inside = o != OUTSIDE;
                     n_in += u32::from(inside);
-                    sum += if inside { crop.z[i] } else { 0.0 };
+                    sum += if inside { z } else { 0.0 };
                 }
                 let tie_in = (cx + cy) % 2 == 0;
                 let keep = n_in > 2 || (n_in == 2 && tie_in);
