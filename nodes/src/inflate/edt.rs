@@ -247,6 +247,8 @@ struct Envelope {
     v: Vec<(i64, i64)>,
     /// Where each parabola begins, as a fraction `num/den`.
     z: Vec<(i64, i64)>,
+    /// The same as `f64` quotients, for the evaluation.
+    zf: Vec<f64>,
     /// Squared distances of the row.
     sq: Vec<f64>,
 }
@@ -256,6 +258,7 @@ impl Envelope {
         Self {
             v: vec![(0, 0); w],
             z: vec![(0, 1); w + 1],
+            zf: Vec::with_capacity(w + 1),
             sq: Vec::with_capacity(w),
         }
     }
@@ -266,13 +269,18 @@ impl Envelope {
 ///
 /// Integer arithmetic throughout: the intersection of two parabolas is the
 /// fraction `num/den` (`den > 0`), compared by cross-multiplication (at most
-/// ~10¹² for a 20 MP image), so there is no division and no rounding.
+/// ~10¹² for a 20 MP image) while the envelope is built. The evaluation at
+/// the grid's integer points compares their coordinate with the `f64`
+/// quotient instead, which is as exact: a quotient `num/den` other than an
+/// integer `x` is at least `1/den` from it, far more than its rounding
+/// (`|num/den|·2⁻⁵³`) while `|num| < 2⁵³`, so rounding never moves it across
+/// `x`, and an integer quotient is exact.
 #[multiversion::multiversion(targets(
     "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
     "x86_64+avx2+fma"
 ))]
 fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32], grid: Grid) {
-    let Envelope { v, z, sq } = s;
+    let Envelope { v, z, zf, sq } = s;
     // v: the envelope's parabolas (apex q, g[q]² + q²); z: where each begins.
     let mut k = 0usize;
     let mut count = 0usize;
@@ -309,10 +317,13 @@ fn envelope(g: &[u32], s: &mut Envelope, dst: &mut [f32], grid: Grid) {
     }
     // Squared distances first (exact in f64), then one vectorisable sqrt loop.
     sq.resize(dst.len(), 0.0);
+    zf.clear();
+    zf.extend(z[..count].iter().map(|&(num, den)| num as f64 / den as f64));
     let mut k = 0usize;
     for (x, d) in sq.iter_mut().enumerate() {
         let xi = grid.a * x as i64 + grid.b;
-        while k + 1 < count && z[k + 1].0 < xi * z[k + 1].1 {
+        // `num < xi·den`, exactly (see above).
+        while k + 1 < count && zf[k + 1] < xi as f64 {
             k += 1;
         }
         // (x − p)² + g[p]² = x² − 2xp + (g[p]² + p²).
