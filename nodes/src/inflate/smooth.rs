@@ -463,8 +463,10 @@ fn band(crop: &Crop, src: &[f32], k: usize, y0: usize, dst: &mut [f32], s: &mut 
     }
 }
 
-/// Rows per band of [`passes`] on large crops.
-const BAND_ROWS: usize = 64;
+/// Rows per band of [`passes`] on large crops. Each band recomputes
+/// `k(k − 1)` row-passes of its neighbours' margins for `k` fused passes:
+/// 23 % on top of 64 rows × 16 passes, 12 % on top of 128.
+const BAND_ROWS: usize = 128;
 
 /// Passes fused per sweep: as many as keep the rings within ~256 KiB.
 fn fused(w: usize) -> usize {
