@@ -1058,13 +1058,26 @@ mod tests {
     #[test]
     fn padded_passes_equal_row_by_row_passes_bit_for_bit() {
         // Odd and even widths, the segment cut by every crop edge, holes,
-        // a one-row crop and a one-column crop.
-        let crops = [
+        // a one-row crop and a one-column crop ...
+        let mut crops = vec![
             wavy_crop(61, 47),
             wavy_crop(64, 40),
             Crop::new(9, 1, &[true; 9], vec![1.0; 9]),
             Crop::new(1, 7, &[true; 7], (0..7).map(|i| i as f32).collect()),
         ];
+        // ... and random masks of random sizes, whose isolated pixels, gaps
+        // and diagonal contacts give every mirror configuration.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: u64| {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (seed >> 33) % m
+        };
+        for _ in 0..40 {
+            let (w, h) = (1 + next(40) as usize, 1 + next(40) as usize);
+            let inside: Vec<bool> = (0..w * h).map(|_| next(10) < 7).collect();
+            let z = (0..w * h).map(|_| 0.1 + next(1000) as f32 * 1e-3).collect();
+            crops.push(Crop::new(w, h, &inside, z));
+        }
         for crop in crops {
             let (w, h) = (crop.w, crop.h);
             let flat = Flat::new(&crop);
