@@ -479,6 +479,10 @@ fn fused(w: usize) -> usize {
 /// whole crop is one pair of vector loops instead of a pair per row.
 /// Pixel `(x, y)` is at `s + 1 + y·s + x` with `s = w + 1`.
 struct Flat {
+    /// The crop's size.
+    w: usize,
+    h: usize,
+    /// The row stride, `w + 1`.
     s: usize,
     /// [`Crop::outside`] in this layout ([`OUTSIDE`] on the padding).
     outside: Vec<u8>,
@@ -493,12 +497,14 @@ impl Flat {
     fn new(crop: &Crop) -> Self {
         let s = crop.w + 1;
         let mut flat = Self {
+            w: crop.w,
+            h: crop.h,
             s,
             outside: Vec::new(),
             runs: Vec::new(),
             pixels: Vec::new(),
         };
-        flat.outside = vec![OUTSIDE; flat.len(crop.h)];
+        flat.outside = vec![OUTSIDE; flat.len()];
         for (y, row) in crop.outside.chunks_exact(crop.w).enumerate() {
             let at = flat.at(0, y);
             flat.outside[at..at + crop.w].copy_from_slice(row);
@@ -522,8 +528,8 @@ impl Flat {
         flat
     }
 
-    fn len(&self, h: usize) -> usize {
-        (h + 2) * self.s + 2
+    fn len(&self) -> usize {
+        (self.h + 2) * self.s + 2
     }
 
     fn at(&self, x: usize, y: usize) -> usize {
@@ -531,9 +537,9 @@ impl Flat {
     }
 
     /// `z` (row-major, `w` wide) in this layout.
-    fn pad(&self, z: &[f32], h: usize) -> Vec<f32> {
-        let w = self.s - 1;
-        let mut out = vec![0f32; self.len(h)];
+    fn pad(&self, z: &[f32]) -> Vec<f32> {
+        let w = self.w;
+        let mut out = vec![0f32; self.len()];
         for (y, row) in z.chunks_exact(w).enumerate() {
             let at = self.at(0, y);
             out[at..at + w].copy_from_slice(row);
@@ -543,7 +549,7 @@ impl Flat {
 
     /// The inverse of [`Flat::pad`].
     fn unpad(&self, padded: &[f32], z: &mut [f32]) {
-        let w = self.s - 1;
+        let w = self.w;
         for (y, row) in z.chunks_exact_mut(w).enumerate() {
             let at = self.at(0, y);
             row.copy_from_slice(&padded[at..at + w]);
@@ -558,8 +564,8 @@ impl Flat {
     "x86_64+avx512f+avx512bw+avx512vl+avx2+fma",
     "x86_64+avx2+fma"
 ))]
-fn flat_pass(crop: &Crop, flat: &Flat, src: &[f32], dst: &mut [f32], vs: &mut Vec<f32>) {
-    let (w, h, s) = (crop.w, crop.h, flat.s);
+fn flat_pass(flat: &Flat, src: &[f32], dst: &mut [f32], vs: &mut Vec<f32>) {
+    let (w, h, s) = (flat.w, flat.h, flat.s);
     let (first, n) = (flat.at(0, 0), h * s);
     // vs[j]: the column sum at `first − 1 + j` (0 on the padding columns).
     vs.resize(n + 2, 0.0);
@@ -662,11 +668,11 @@ pub fn smooth_literal(
     if crop.w * crop.h < SMALL_PIXELS {
         // One pass at a time over the padded layout.
         let flat = Flat::new(crop);
-        let mut z = flat.pad(&crop.z, crop.h);
+        let mut z = flat.pad(&crop.z);
         let mut buf = z.clone();
         let mut vs = Vec::new();
         iterate(&mut z, n, converge, area, meter, |z, _| {
-            flat_pass(crop, &flat, z, &mut buf, &mut vs);
+            flat_pass(&flat, z, &mut buf, &mut vs);
             std::mem::swap(z, &mut buf);
             1
         })?;
@@ -769,8 +775,7 @@ fn restrict<const HEIGHTS: bool>(crop: &Crop) -> Crop {
                     n_in += u32::from(inside);
                     sum += if inside { z } else { 0.0 };
                 }
-                let tie_in = (cx + cy) % 2 == 0;
-                let keep = n_in > 2 || (n_in == 2 && tie_in);
+                let keep = block_kept(n_in, cx, cy);
                 *ir = keep;
                 if HEIGHTS {
                     *zr = if keep { sum / n_in as f32 } else { 0.0 };
@@ -787,8 +792,7 @@ fn restrict<const HEIGHTS: bool>(crop: &Crop) -> Crop {
                     }
                 }
                 // Blocks cut by the crop edge count their missing pixels as outside.
-                let tie_in = (cx + cy) % 2 == 0;
-                if n_in > 2 || (n_in == 2 && tie_in) {
+                if block_kept(n_in, cx, cy) {
                     irow[cx] = true;
                     if HEIGHTS {
                         zrow[cx] = sum / n_in as f32;
@@ -797,6 +801,13 @@ fn restrict<const HEIGHTS: bool>(crop: &Crop) -> Crop {
             }
         });
     Crop::new(cw, ch, &inside, z)
+}
+
+/// Whether coarse pixel `(cx, cy)`, with `n_in` of its fine pixels in the
+/// segment, is in it: most are, or half are on the checkerboard's even squares.
+#[inline(always)]
+fn block_kept(n_in: u32, cx: usize, cy: usize) -> bool {
+    n_in > 2 || (n_in == 2 && (cx + cy).is_multiple_of(2))
 }
 
 /// Bilinear interpolation of `coarse` at the fine pixel centres of `fine`,
@@ -1082,12 +1093,12 @@ mod tests {
             let (w, h) = (crop.w, crop.h);
             let flat = Flat::new(&crop);
             let (mut want, mut buf) = (crop.clone(), crop.z.clone());
-            let mut z = flat.pad(&crop.z, h);
+            let mut z = flat.pad(&crop.z);
             let (mut zbuf, mut vs) = (z.clone(), Vec::new());
             for pass in 0..5 {
                 single(&want, &mut buf, &mut Scratch::default());
                 std::mem::swap(&mut want.z, &mut buf);
-                flat_pass(&crop, &flat, &z, &mut zbuf, &mut vs);
+                flat_pass(&flat, &z, &mut zbuf, &mut vs);
                 std::mem::swap(&mut z, &mut zbuf);
                 let mut got = vec![f32::NAN; w * h];
                 flat.unpad(&z, &mut got);
